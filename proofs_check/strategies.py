@@ -61,4 +61,3 @@ def beliefs(draw, problem: MOMDP) -> Belief:
     source = HypothesisSource(draw)
     x = problem.states[source.integer(0, len(problem.states) - 1)]
     return Belief(x, distribution(source, problem.size))
-

@@ -204,7 +204,9 @@ class Monitoring:
             )
         entries = m * 2**m
         for i in range(m):
-            entries *= max(len(self._support(self.sensed[i])), len(self._support(self.rest_chain(i))))
+            entries *= max(
+                len(self._support(self.sensed[i])), len(self._support(self.rest_chain(i)))
+            )
         if entries > MAX_KERNEL_ENTRIES:
             raise ProblemError(
                 "graph",

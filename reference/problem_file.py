@@ -15,8 +15,8 @@ are read exactly, 0.05 -> 1/20; NaN and infinities are refused)::
     }
 
 ``"graph": {"nodes": M, "edges": [[i, j], ...]}`` may replace ``grid`` (cells
-0..M-1; ``nodes`` may also be the list [0, ..., M-1]).  A p01/p11 entry may be
-a list (one per cell) or a single number for every cell.  An optional
+0..M-1; ``nodes`` may also be the list [0, ..., M-1]).  ``prior`` and each
+p01/p11 entry may be a list (one per cell) or a single number for every cell.  An optional
 ``"notes"`` object is kept as data and ignored by the model (counterexample
 files record their horizon and gap there).
 
@@ -199,9 +199,6 @@ def parse(data: object) -> Monitoring:
     x0 = _integer(data["x0"], "x0")
     if not 0 <= x0 < m:
         raise ProblemFileError("x0", f"cell {x0} is not in 0..{m - 1}")
-    prior = data["prior"]
-    if not isinstance(prior, list):
-        raise ProblemFileError("prior", f"expected a list of {m} probabilities")
     unsensed = data["unsensed"]
     if isinstance(unsensed, str):
         if unsensed not in ("stationary", "same"):
@@ -215,7 +212,7 @@ def parse(data: object) -> Monitoring:
         return Monitoring(
             neighbors=neighbors,
             x0=x0,
-            prior=_probabilities(prior, m, "prior"),
+            prior=_probabilities(data["prior"], m, "prior"),
             sensed=_chains(data["sensed"], m, "sensed"),
             unsensed=rest,
             q_minus=_probability(data["q_minus"], "q_minus"),
