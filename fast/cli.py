@@ -3,7 +3,8 @@
 Subcommands:
 
 * ``exact PROBLEM.json --horizon T``: the exact reference's six values.
-* ``theory``: check the paper's claims on random instances, write reports/theory.md.
+* ``theory``: check the paper's claims on random instances, write reports/theory.md
+  and store the certified counterexamples under proofs_check/counterexamples/.
 
 Bad input (a malformed problem file, a bad option, an instance too big for
 the exact reference) prints one line naming the problem and exits with 2.
@@ -115,6 +116,24 @@ def cmd_exact(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- theory ----------------------------------------------------------------------
+
+
+def cmd_theory(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from reference.theory_report import run_checks, write_report
+
+    folder = None if args.no_store else Path(args.counterexamples)
+    results = run_checks(args.seed, args.instances, folder, show=not args.quiet)
+    command = f"mabsense theory --seed {args.seed} --instances {args.instances}"
+    write_report(results, Path(args.out), command, args.seed)
+    for r in results:
+        print(f"{r.verdict:6}  {r.claim}  ({r.failures}/{r.tried} failed)")
+    print(f"wrote {args.out}")
+    return 0
+
+
 # -- entry point -----------------------------------------------------------------
 
 
@@ -136,6 +155,19 @@ def _parser() -> argparse.ArgumentParser:
         help="refuse instances whose estimated belief trees exceed this (default 200000)",
     )
     p.set_defaults(run=cmd_exact)
+
+    p = sub.add_parser("theory", help="check the paper's claims exactly; write reports/theory.md")
+    p.add_argument("--instances", type=_positive_int, default=60, help="per check (default 60)")
+    p.add_argument("--seed", type=int, default=2015, help="seed of the random instances")
+    p.add_argument("--out", default="reports/theory.md", help="the report (reports/theory.md)")
+    p.add_argument(
+        "--counterexamples",
+        default="proofs_check/counterexamples",
+        help="folder for the certified counterexamples found (proofs_check/counterexamples)",
+    )
+    p.add_argument("--no-store", action="store_true", help="do not store counterexamples")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(run=cmd_theory)
     return parser
 
 

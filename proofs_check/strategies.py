@@ -8,6 +8,7 @@ theory`` search draws from a seed, and hypothesis can shrink them.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from fractions import Fraction
 
 from hypothesis import strategies as st
 
@@ -29,10 +30,14 @@ def monitoring_problems(
     draw,
     cells: tuple[int, int] = (2, 3),
     unsensed: str | None = None,
+    chain_ranges: tuple[tuple[Fraction, Fraction], tuple[Fraction, Fraction]] | None = None,
 ) -> Monitoring:
     """Monitoring instances with ``cells`` cells (Case 1 for "stationary",
-    Case 2 for "same", own r_i for "chains", any of them for None)."""
-    return random_monitoring(HypothesisSource(draw), cells=cells, unsensed=unsensed)
+    Case 2 for "same", own r_i for "chains", any of them for None); every
+    chain's (p01, p11) in ``chain_ranges`` (default all of [0, 1])."""
+    return random_monitoring(
+        HypothesisSource(draw), cells=cells, unsensed=unsensed, chain_ranges=chain_ranges
+    )
 
 
 @st.composite

@@ -113,6 +113,8 @@ def random_monitoring(
     cells: tuple[int, int] = (2, 3),
     unsensed: str | None = None,
     chain_ranges: tuple[tuple[Fraction, Fraction], tuple[Fraction, Fraction]] | None = None,
+    noise: Fraction | None = None,
+    gamma: Fraction | None = None,
 ) -> Monitoring:
     """A random monitoring instance (Section V).
 
@@ -122,6 +124,8 @@ def random_monitoring(
             or None to let the source choose.
         chain_ranges: ((p01 lo, hi), (p11 lo, hi)) for every chain; default
             the whole [0, 1].
+        noise: q_minus = q_plus = noise; default both drawn from [0, 1/2].
+        gamma: the discount; default drawn from [1/2, 1].
     """
     m = source.integer(*cells)
     graph, grid = random_graph(source, m)
@@ -138,9 +142,9 @@ def random_monitoring(
         prior=[fraction(source) for _ in range(m)],
         sensed=chains(),
         unsensed=chains() if kind == "chains" else kind,
-        q_minus=fraction(source, Fraction(0), half),
-        q_plus=fraction(source, Fraction(0), half),
-        gamma=fraction(source, Fraction(1, 2), Fraction(1)),
+        q_minus=fraction(source, Fraction(0), half) if noise is None else noise,
+        q_plus=fraction(source, Fraction(0), half) if noise is None else noise,
+        gamma=fraction(source, half, Fraction(1)) if gamma is None else gamma,
         grid=grid,
     )
 
