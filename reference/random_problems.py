@@ -149,18 +149,6 @@ def random_monitoring(
     )
 
 
-def _kernel_rows(source: Source, rows: int, width: int) -> list[tuple[Fraction, ...]]:
-    return [distribution(source, width) for _ in range(rows)]
-
-
-def _moving_rows(source: Source, size: int) -> list[tuple[Fraction, ...]]:
-    """A kernel on a variable that is certainly not the identity."""
-    rows = _kernel_rows(source, size, size)
-    if all(r[i] == 1 for i, r in enumerate(rows)):
-        rows[0] = tuple(Fraction(1, size) for _ in range(size))
-    return rows
-
-
 def random_momdp(
     source: Source, *, violate: Sequence[str] = (), arms: tuple[int, int] = (2, 3)
 ) -> MOMDP:
