@@ -10,8 +10,8 @@ blocks Y_a, one per action, and can break each of the paper's conditions on
 purpose (``violate``):
 
 * ``"property1"``: the declared Y_a of two actions overlap;
-* ``"property2"``: under some action a variable outside Y_a moves, or the
-  block's transition is not of the product form of eq. (7);
+* ``"property2"``: under some action a variable outside Y_a moves (eq. 7
+  asks them to stay put);
 * ``"property3"``: the observation under some action depends on a variable
   outside Y_a;
 * ``"factored_prior"``: the prior is correlated across blocks.
@@ -124,7 +124,7 @@ def random_monitoring(
             or None to let the source choose.
         chain_ranges: ((p01 lo, hi), (p11 lo, hi)) for every chain; default
             the whole [0, 1].
-        noise: q_minus = q_plus = noise; default both drawn from [0, 1/2].
+        noise: q_minus = q_plus = noise; default both drawn from [0, 1/2).
         gamma: the discount; default drawn from [1/2, 1].
     """
     m = source.integer(*cells)
@@ -136,14 +136,15 @@ def random_monitoring(
     ]
     kind = unsensed or ("stationary", "same", "chains")[source.integer(0, 2)]
     half = Fraction(1, 2)
+    below_half = Fraction(49, 100)  # the paper asks q < 1/2 (an informative sensor)
     return Monitoring.from_graph(
         graph,
         x0=source.integer(0, m - 1),
         prior=[fraction(source) for _ in range(m)],
         sensed=chains(),
         unsensed=chains() if kind == "chains" else kind,
-        q_minus=fraction(source, Fraction(0), half) if noise is None else noise,
-        q_plus=fraction(source, Fraction(0), half) if noise is None else noise,
+        q_minus=fraction(source, Fraction(0), below_half) if noise is None else noise,
+        q_plus=fraction(source, Fraction(0), below_half) if noise is None else noise,
         gamma=fraction(source, half, Fraction(1)) if gamma is None else gamma,
         grid=grid,
     )
