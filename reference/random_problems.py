@@ -182,8 +182,10 @@ def random_momdp(
     related = {a: list(b) for a, b in enumerate(blocks)}
     if "property1" in violate:
         related[1].append(blocks[0][0])  # Y_0 and Y_1 overlap
-    broken2 = source.integer(0, n_arms - 1) if "property2" in violate else None
-    broken3 = source.integer(0, n_arms - 1) if "property3" in violate else None
+    # Actions with a variable outside Y_a, the only ones that can break Property 2 or 3.
+    open_ = [a for a in range(n_arms) if set(range(n_vars)) - set(related[a])]
+    broken2 = open_[source.integer(0, len(open_) - 1)] if "property2" in violate else None
+    broken3 = open_[source.integer(0, len(open_) - 1)] if "property3" in violate else None
     transition, observation = {}, {}
     for a in range(n_arms):
         ya = sorted(set(related[a]))
