@@ -1,0 +1,197 @@
+"""Benchmarks of the fast planners on the paper's 6 x 6 domain (not timed tests).
+
+    python -m fast.benchmark                 # everything, 100 beliefs
+    python -m fast.benchmark rtbss --beliefs 20
+    python -m fast.benchmark table1          # the counts behind Table I
+
+Kinds (each prints one table; figures are medians and means over one run):
+
+* ``warmup``: compiling (or loading from numba's cache) every kernel.
+* ``exhaustive``: belief nodes per second of exhaustive search at T = 6 from the
+  centre cell (21) of a Case 1 instance (q = 0.05, gamma = 0.95); target >= 1e7/s.
+* ``rtbss``: RTBSS (pk and pu) against exhaustive search at T = 6 over N random
+  beliefs (x0 uniform, P(Y_i = 1) ~ U[0, 1]) of one Case 1 instance: mean and
+  median seconds per decision and their ratio; target >= 10x for pk.
+* ``pomcp``: POMCP simulations per second at T = 6 from the centre cell; target
+  >= 5e5/s.
+* ``table1``: mean exhaustive action and belief nodes over the 36 start cells
+  at T = 3..6 next to the paper's Table I (fast/exhaustive.py docstring).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from tabulate import tabulate
+
+from fast.belief import Belief
+from fast.instances import centre_cell, paper_instance
+from fast.planners import POMCP, RTBSS, Exhaustive, Planner, plan, warm_up
+from fast.problem import FactoredProblem
+
+__all__ = ["KINDS", "main", "run"]
+
+KINDS = ("warmup", "exhaustive", "rtbss", "pomcp", "table1")
+#: The paper's Table I: mean nodes of exhaustive search at T = 3..6.
+TABLE_I = {3: 4.0e2, 4: 3.8e3, 5: 3.6e4, 6: 3.5e5}
+
+Row = dict[str, object]
+
+
+def _domain(seed: int) -> FactoredProblem:
+    """The Case 1 instance of the benchmarks, started from the centre cell."""
+    spec = paper_instance(np.random.default_rng(seed), "1")
+    return FactoredProblem.from_monitoring(spec.with_x0(centre_cell()))
+
+
+def _timed(settings: Planner, problem: FactoredProblem, belief: Belief, horizon: int) -> tuple:
+    d = plan(settings, problem, belief, horizon, rng=np.random.default_rng(0))
+    return d.seconds, d
+
+
+def bench_warmup() -> list[Row]:
+    """Seconds to compile (or load from numba's cache) every kernel."""
+    return [{"measure": "JIT warm-up (compile or cache load)", "seconds": warm_up()}]
+
+
+def bench_exhaustive(seed: int = 0, horizon: int = 6, repeats: int = 5) -> list[Row]:
+    """Belief nodes per second of exhaustive search from the centre cell."""
+    problem = _domain(seed)
+    runs = [_timed(Exhaustive(), problem, None, horizon) for _ in range(repeats)]
+    seconds = statistics.median(s for s, _ in runs)
+    d = runs[0][1]
+    rate = d.belief_nodes / seconds
+    return [
+        {
+            "measure": f"exhaustive T={horizon}, centre cell",
+            "belief nodes": d.belief_nodes,
+            "action nodes": d.action_nodes,
+            "median s/decision": seconds,
+            "belief nodes/s": rate,
+            "target": "1e7/s " + ("met" if rate >= 1e7 else "MISSED"),
+        }
+    ]
+
+
+def random_beliefs(problem: FactoredProblem, n: int, rng: np.random.Generator) -> list[Belief]:
+    """n beliefs with x uniform over the cells and P(Y_i = 1) ~ U[0, 1]."""
+    m = problem.cells
+    return [Belief(int(rng.integers(m)), rng.uniform(0.0, 1.0, m)) for _ in range(n)]
+
+
+def bench_rtbss(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
+    """RTBSS (pk, pu) against exhaustive search over random beliefs."""
+    problem = _domain(seed)
+    points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
+    planners = {"exhaustive": Exhaustive(), "rtbss pk": RTBSS("pk"), "rtbss pu": RTBSS("pu")}
+    results = {
+        name: [_timed(s, problem, b, horizon)[1] for b in points] for name, s in planners.items()
+    }
+    base = results["exhaustive"]
+    base_mean = statistics.fmean(d.seconds for d in base)
+    base_median = statistics.median(d.seconds for d in base)
+    rows = []
+    for name, decisions in results.items():
+        mean = statistics.fmean(d.seconds for d in decisions)
+        median = statistics.median(d.seconds for d in decisions)
+        optimal = sum(abs(d.value - e.value) <= 1e-9 for d, e in zip(decisions, base, strict=True))
+        row: Row = {
+            "measure": f"{name} T={horizon}, {beliefs} beliefs",
+            "mean s/decision": mean,
+            "median s/decision": median,
+            "speed-up (means)": base_mean / mean,
+            "speed-up (medians)": base_median / median,
+            "mean action nodes": statistics.fmean(d.action_nodes for d in decisions),
+            "value = V*": f"{optimal}/{beliefs}",
+        }
+        if name == "rtbss pk":
+            row["target"] = "10x " + ("met" if base_mean / mean >= 10 else "MISSED")
+        rows.append(row)
+    return rows
+
+
+def bench_pomcp(seed: int = 0, horizon: int = 6, simulations: int = 200_000) -> list[Row]:
+    """POMCP simulations per second from the centre cell, both rollouts."""
+    problem = _domain(seed)
+    rows = []
+    for rollout in ("random", "greedy"):
+        settings = POMCP(simulations, rollout=rollout)
+        seconds = statistics.median(_timed(settings, problem, None, horizon)[0] for _ in range(3))
+        rate = simulations / seconds
+        rows.append(
+            {
+                "measure": f"POMCP T={horizon}, {rollout} rollout",
+                "simulations": simulations,
+                "median s/decision": seconds,
+                "simulations/s": rate,
+                "target": "5e5/s " + ("met" if rate >= 5e5 else "MISSED"),
+            }
+        )
+    return rows
+
+
+def bench_table1(seed: int = 0) -> list[Row]:
+    """Mean exhaustive counts over the 36 start cells at T = 3..6 (Table I)."""
+    problem = _domain(seed)
+    rows = []
+    for horizon, paper in TABLE_I.items():
+        runs = [
+            plan(Exhaustive(), problem, Belief(x, problem.prior), horizon)
+            for x in range(problem.cells)
+        ]
+        rows.append(
+            {
+                "T": horizon,
+                "mean action nodes": statistics.fmean(d.action_nodes for d in runs),
+                "mean belief nodes": statistics.fmean(d.belief_nodes for d in runs),
+                "paper Table I": paper,
+            }
+        )
+    return rows
+
+
+def run(kind: str, *, seed: int = 0, beliefs: int = 100, simulations: int = 200_000) -> list[Row]:
+    """The rows of one benchmark kind (see the module docstring)."""
+    if kind == "warmup":
+        return bench_warmup()
+    warm_up()
+    if kind == "exhaustive":
+        return bench_exhaustive(seed)
+    if kind == "rtbss":
+        return bench_rtbss(seed, beliefs=beliefs)
+    if kind == "pomcp":
+        return bench_pomcp(seed, simulations=simulations)
+    if kind == "table1":
+        return bench_table1(seed)
+    raise ValueError(f"kind: expected one of {list(KINDS)}, got {kind!r}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the benchmark tables; returns the exit code."""
+    parser = argparse.ArgumentParser(
+        prog="python -m fast.benchmark", description="Benchmarks of the fast planners."
+    )
+    parser.add_argument("kinds", nargs="*", help=f"any of {', '.join(KINDS)} (default: all)")
+    parser.add_argument("--beliefs", type=int, default=100, help="random beliefs for rtbss")
+    parser.add_argument("--simulations", type=int, default=200_000, help="POMCP simulations")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the instance and beliefs")
+    args = parser.parse_args(argv)
+    unknown = sorted(set(args.kinds) - set(KINDS))
+    if unknown:
+        parser.error(f"unknown kind {unknown[0]!r}; expected any of {', '.join(KINDS)}")
+    start = time.perf_counter()
+    for kind in args.kinds or KINDS:
+        rows = run(kind, seed=args.seed, beliefs=args.beliefs, simulations=args.simulations)
+        print(tabulate(rows, headers="keys", floatfmt=".4g"))
+        print()
+    print(f"total {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,361 @@
+"""Greedy values: the lower bound V^{pi_G} and the relaxed "upper bounds" of Section IV.
+
+pi_G(b) = argmax_{a in A} R(b, a) (ties to the lowest index, see fast/information.py),
+and for h remaining decisions
+
+    V^{pi_G}_h(b) = R(b, a_G) + gamma * sum_z p(z | b, a_G) V^{pi_G}_{h-1}(tau(b, a_G, z)),
+
+V_0 = 0, where A is
+
+* A(x) for the original problem P (the agent moves to a_G): :func:`greedy_value`;
+* A-hat = all cells for the universal relaxation P_u, or the fixed set
+  A-hat_k = union of A(i) over i in F^k({x}) = F^{k+1}({x}) for the k-step
+  relaxation P_k (the internal state is dropped, D_Y still moves every cell):
+  :func:`relaxed_greedy_value`.
+
+These are float mirrors of ``ValueIteration.greedy_value`` of the reference on
+P, P_u and P_k (tests/test_fast_planners.py::test_fast_values_equal_the_exact_values,
+within 1e-9; on the 6 x 6 grid, where the relaxed sets are large,
+tests/test_fast_6x6.py::test_greedy_values_equal_plain_ones_on_the_grid).  V^{pi_G} <= V*
+always (any policy's value is a lower bound).  The paper claims V_u* = V_u^{pi_G}
+and V_k* = V_k^{pi_G} (Proposition 1), which would make the relaxed greedy values
+upper bounds on V*; that is false in general (tests/problems/two_cells_case1.json
+has V_u^{pi_G} < V* at T = 2), so RTBSS with these bounds is a heuristic, and the
+tests check only what is true of it (module ``rtbss``).
+
+The upper bound of an action node, used by RTBSS, is
+
+    U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),   U_0 = 0,
+
+with U_h(b) selected by an integer code (:data:`BOUND_CODES`) so that more bounds
+plug into the same switch of :func:`node_bounds`
+(tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid checks U and
+the pruning against a plain-Python RTBSS):
+
+* ``none`` (0): U = +inf (RTBSS then equals exhaustive search);
+* ``pu`` (1): U_h(b) = V_u^{pi_G}_h(b);
+* ``pk`` (2): U_h(b) = V_k^{pi_G}_h(b) with k = h - 1 from b's own cell x, i.e.
+  the cells within graph distance h of x, A-hat_{h-1} = F^h({x}) (the reading of
+  reference/relaxations.py); at a child tau(b, a, z) this is F^{h-1}({a}).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit
+
+from fast.belief import (
+    LazyBelief,
+    _likelihoods,
+    _posterior,
+    check_belief,
+    likelihoods,
+    posterior,
+    predicted_sensed,
+)
+from fast.information import (
+    TIE_TOLERANCE,
+    mutual_information,
+    root_belief,
+    sensing_information,
+)
+from reference.value_iteration import check_horizon
+
+if TYPE_CHECKING:
+    from fast.belief import Belief
+    from fast.problem import FactoredProblem
+
+__all__ = [
+    "BOUND_CODES",
+    "BOUND_NONE",
+    "BOUND_PK",
+    "BOUND_PU",
+    "greedy_action",
+    "greedy_value",
+    "relaxed_greedy_value",
+]
+
+BOUND_NONE = 0
+BOUND_PU = 1
+BOUND_PK = 2
+#: Bound names and their kernel codes (codes 3 and 4 are kept for the Whittle bounds).
+BOUND_CODES = {"none": BOUND_NONE, "pu": BOUND_PU, "pk": BOUND_PK}
+
+
+#: Tree kinds of the greedy-tree kernel.
+MODE_GREEDY = 0
+MODE_RELAXED = 1
+#: Task columns: kind, cell touched first (-1: none; its new p in task_value),
+#: start (MODE_GREEDY: the agent's cell; MODE_RELAXED: x of the action set
+#: F^radius({x}), M for all cells), radius, depth of the tree's root, horizon h >= 1.
+T_MODE, T_CELL, T_START, T_RADIUS, T_DEPTH, T_HORIZON = 0, 1, 2, 3, 4, 5
+#: Relaxed action sets of at most this many cells are scanned directly (the fast
+#: path of evaluate_trees pays off on larger sets).
+SMALL_SET = 8
+#: Stack columns: ints (action, next branch z, saved t, saved version), floats
+#: (s, R, p(z=0), p(z=1) = column SF_E0 + z, sum of eta * child value, saved p).
+SI_A, SI_Z, SI_T, SI_V = 0, 1, 2, 3
+SF_S, SF_R, SF_E0, SF_E1, SF_ACC, SF_P = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True)
+def evaluate_trees(b: LazyBelief, n_tasks: int) -> None:
+    """b.task_out[k] = the greedy value of task k < n_tasks (columns T_*).
+
+    MODE_GREEDY: V^{pi_G}_h in P from the start cell (the greedy action over
+    A(x) moves the agent; its children are greedy over A(a_G)).  MODE_RELAXED:
+    V^{pi_G}_h of the relaxation whose fixed action set is F^radius({start})
+    (every step may sense any of its cells; D_Y still moves every cell, one
+    depth per step).
+
+    Iterative depth-first evaluation of the greedy policy tree (at most 2^h - 1
+    nodes; a call per node would cost more than the node), with ``touch``,
+    ``untouch``, ``memo_lookup`` and ``fill_memo`` written out on local arrays
+    (fast/belief.py, performance notes).  The sums are taken in the recursive
+    order (z = 0 then 1; R + gamma * sum), so the values are those of the
+    recursion of eq. (3) with the max replaced by pi_G.
+
+    Relaxed choice over more than SMALL_SET cells, fast path: the best cell
+    untouched since the root is the first of ``b.order[d]`` in the set, the
+    touched cells are the few on ``b.path``; if the best of these beats every
+    other candidate by more than TIE_TOLERANCE, the index-order scan would pick it
+    too (it replaces any earlier incumbent and is never replaced), otherwise (a
+    near tie) the scan is run
+    (tests/test_fast_6x6.py::test_greedy_values_equal_plain_ones_on_the_grid).
+    """
+    # Locals: this loop runs many nodes per call, so the arrays are read once.
+    p, t, version, path, meta = b.p, b.t, b.version, b.path, b.meta
+    root_s, root_r, order = b.root_s, b.root_r, b.order
+    memo_s, memo_r, memo_v, memo_depth = b.memo_s, b.memo_r, b.memo_v, b.memo_depth
+    si, sf, tasks = b.stack_i, b.stack_f, b.tasks
+    reach, reach_list, reach_size, actions = b.reach, b.reach_list, b.reach_size, b.actions
+    power, w, h_minus, h_plus = b.rest_power, b.sensed, b.noise_minus, b.noise_plus
+    m, gamma, q_minus, q_plus = p.shape[0], b.gamma, b.q_minus, b.q_plus
+    for k in range(n_tasks):
+        mode, cell, start = tasks[k, T_MODE], tasks[k, T_CELL], tasks[k, T_START]
+        radius, d0, h = tasks[k, T_RADIUS], tasks[k, T_DEPTH], tasks[k, T_HORIZON]
+        if cell >= 0:
+            saved = (p[cell], t[cell], version[cell])
+            p[cell], t[cell], version[cell] = b.task_value[k], d0, meta[1]
+            meta[1] += 1
+            path[meta[0]] = cell
+            meta[0] += 1
+        lv, val, down = 0, 0.0, True
+        while True:
+            if down:
+                # -- choose a_G at level lv (depth dd) -------------------------
+                dd = d0 + lv
+                col = dd * memo_depth
+                here = start if lv == 0 else si[lv - 1, SI_A]
+                best, best_s, best_r = -1, 0.0, -np.inf
+                scan = True
+                if mode == MODE_RELAXED and reach_size[start, radius] > SMALL_SET:
+                    other = -np.inf
+                    for j in range(m):
+                        c = order[dd, j]
+                        if reach[start, radius, c] and version[c] == 0:
+                            if best >= 0:
+                                other = root_r[c, dd]
+                                break
+                            best, best_s, best_r = c, root_s[c, dd], root_r[c, dd]
+                    for j in range(meta[0]):
+                        c = path[j]
+                        repeated = False
+                        for i in range(j):
+                            repeated = repeated or path[i] == c
+                        if reach[start, radius, c] and not repeated:
+                            v = version[c]  # touched: never the root version
+                            if memo_v[c, col] == v:
+                                s, r = memo_s[c, col], memo_r[c, col]
+                            else:  # fill_memo, written out
+                                age = dd - t[c]
+                                s = predicted_sensed(
+                                    p[c], power[c, age, 0], power[c, age, 1], w[c, 0], w[c, 1]
+                                )
+                                r = sensing_information(s, q_minus, q_plus, h_minus, h_plus)
+                                memo_s[c, col], memo_r[c, col], memo_v[c, col] = s, r, v
+                            if r > best_r:
+                                other = max(other, best_r)
+                                best, best_s, best_r = c, s, r
+                            else:
+                                other = max(other, r)
+                    scan = not other < best_r - TIE_TOLERANCE
+                    if scan:
+                        best, best_s, best_r = -1, 0.0, -np.inf
+                if scan:
+                    greedy = mode == MODE_GREEDY
+                    n_row = b.n_actions[here] if greedy else reach_size[start, radius]
+                    for j in range(n_row):
+                        c = actions[here, j] if greedy else reach_list[start, radius, j]
+                        v = version[c]
+                        if v == 0:
+                            s, r = root_s[c, dd], root_r[c, dd]
+                        elif memo_v[c, col] == v:
+                            s, r = memo_s[c, col], memo_r[c, col]
+                        else:  # fill_memo, written out
+                            age = dd - t[c]
+                            s = predicted_sensed(
+                                p[c], power[c, age, 0], power[c, age, 1], w[c, 0], w[c, 1]
+                            )
+                            r = sensing_information(s, q_minus, q_plus, h_minus, h_plus)
+                            memo_s[c, col], memo_r[c, col], memo_v[c, col] = s, r, v
+                        if r > best_r + TIE_TOLERANCE:
+                            best, best_s, best_r = c, s, r
+                if lv == h - 1:  # the last decision: V = R
+                    val, down = best_r, False
+                    continue
+                si[lv, SI_A], si[lv, SI_Z] = best, 0
+                sf[lv, SF_S], sf[lv, SF_R], sf[lv, SF_ACC] = best_s, best_r, 0.0
+                sf[lv, SF_E0], sf[lv, SF_E1] = _likelihoods(best_s, q_minus, q_plus)
+            else:
+                # -- back from a child with value val --------------------------
+                if lv == 0:
+                    break
+                lv -= 1
+                a = si[lv, SI_A]
+                p[a], t[a], version[a] = sf[lv, SF_P], si[lv, SI_T], si[lv, SI_V]
+                meta[0] -= 1
+                z = si[lv, SI_Z]
+                sf[lv, SF_ACC] += sf[lv, SF_E0 + z] * val
+                si[lv, SI_Z] = z + 1
+            # -- next observation branch at level lv, or the node's value --------
+            z = si[lv, SI_Z]
+            while z < 2 and sf[lv, SF_E0 + z] <= 0.0:
+                z += 1
+            si[lv, SI_Z] = z
+            if z == 2:
+                val, down = sf[lv, SF_R] + gamma * sf[lv, SF_ACC], False
+                continue
+            a = si[lv, SI_A]
+            sf[lv, SF_P], si[lv, SI_T], si[lv, SI_V] = p[a], t[a], version[a]
+            p[a] = _posterior(sf[lv, SF_S], z, sf[lv, SF_E0 + z], q_minus, q_plus)
+            t[a], version[a] = d0 + lv + 1, meta[1]
+            meta[1] += 1
+            path[meta[0]] = a
+            meta[0] += 1
+            lv, down = lv + 1, True
+        b.task_out[k] = val
+        if cell >= 0:
+            p[cell], t[cell], version[cell] = saved
+            meta[0] -= 1
+
+
+@njit(cache=True, inline="always")
+def _bound_tree(code: int, a: int, h: int, m: int) -> tuple[int, int]:
+    """(start, radius) of the relaxation whose greedy value is U_h at a belief in cell a
+    (M cells).  BOUND_PU: all cells (row M).  BOUND_PK: A-hat_{h-1} = F^h({a}), every
+    cell the agent could still sense in h decisions (k = h - 1).
+    """
+    if code == BOUND_PU:
+        return m, 0
+    return a, h
+
+
+@njit(cache=True, inline="always")
+def greedy_index(r: np.ndarray, n: int) -> int:
+    """argmax r[:n] in index order with the tie rule (the greedy action's index)."""
+    best = 0
+    for j in range(1, n):
+        if r[j] > r[best] + TIE_TOLERANCE:
+            best = j
+    return best
+
+
+@njit(cache=True)
+def node_bounds(code: int, lower: bool, b: LazyBelief, x: int, d: int, row: np.ndarray) -> float:
+    """U(b, a) of every action of cell x into row[2], and L(b) (lower) as the result.
+
+    row[0], row[1] hold s and R(b, a) of the actions A(x) at depth d (h = T - d):
+
+        U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),   U_0 = 0,
+
+    with U_{h-1} the relaxed greedy value of the code (module docstring), so
+    U(b, a) = R(b, a) at h = 1; BOUND_NONE gives +inf.  L(b) = V^{pi_G}_h(b), or
+    -inf without ``lower``.  All trees are evaluated in one evaluate_trees call.
+    The switch over bound codes is the ``bounded`` block: BOUND_PU and BOUND_PK
+    add relaxed greedy trees (``_bound_tree``); codes 3 and 4 (Whittle) go there.
+    """
+    h, n = b.horizon - d, b.n_actions[x]
+    k = 0
+    greedy_tree = lower and h > 1  # at h = 1, V^{pi_G}_1 = R(b, a_G), read off row[1]
+    if greedy_tree:
+        b.tasks[0] = (MODE_GREEDY, -1, x, 0, d, h)
+        k = 1
+    bounded = code != BOUND_NONE and h > 1
+    if bounded:  # U_{h-1}(tau(b, a, z)) for every action a and observation z
+        for j in range(n):
+            a, s = b.actions[x, j], row[0, j]
+            start, radius = _bound_tree(code, a, h - 1, b.p.shape[0])
+            pz = likelihoods(b, s)
+            for z in range(2):
+                if pz[z] > 0.0:
+                    b.tasks[k] = (MODE_RELAXED, a, start, radius, d + 1, h - 1)
+                    b.task_value[k] = posterior(b, s, z, pz[z])
+                    k += 1
+    if k > 0:
+        evaluate_trees(b, k)
+    k = 1 if greedy_tree else 0
+    for j in range(n):
+        if code == BOUND_NONE:
+            row[2, j] = np.inf
+        elif not bounded:
+            row[2, j] = row[1, j]
+        else:
+            pz, future = likelihoods(b, row[0, j]), 0.0
+            for z in range(2):
+                if pz[z] > 0.0:
+                    future += pz[z] * b.task_out[k]
+                    k += 1
+            row[2, j] = row[1, j] + b.gamma * future
+    if greedy_tree:
+        return b.task_out[0]
+    return row[1, greedy_index(row[1], n)] if lower else -np.inf
+
+
+@njit(cache=True)
+def _one_tree(b: LazyBelief, mode: int, start: int, radius: int, h: int) -> float:
+    """The value of one tree task from the root belief (depth 0)."""
+    b.tasks[0] = (mode, -1, start, radius, 0, h)
+    evaluate_trees(b, 1)
+    return b.task_out[0]
+
+
+def _root(problem: FactoredProblem, belief: Belief, horizon: int) -> LazyBelief:
+    """The LazyBelief of ``belief`` at depth 0 for kernels of ``horizon`` decisions."""
+    check_belief(problem, belief)
+    return root_belief(problem.search_model(horizon), np.array(belief.p))
+
+
+def greedy_action(problem: FactoredProblem, belief: Belief) -> int:
+    """pi_G(b) = argmax_{a in A(x)} R(b, a), ties to the lowest index."""
+    rewards = [mutual_information(problem, belief, a) for a in problem.action_set(belief.x)]
+    best = 0
+    for j, r in enumerate(rewards):
+        if r > rewards[best] + TIE_TOLERANCE:
+            best = j
+    return problem.action_set(belief.x)[best]
+
+
+def greedy_value(problem: FactoredProblem, belief: Belief, h: int) -> float:
+    """V^{pi_G}_h(b): the value of the greedy policy in P for h decisions (Section IV)."""
+    check_horizon(h)
+    return float(_one_tree(_root(problem, belief, h), MODE_GREEDY, belief.x, 0, h))
+
+
+def relaxed_greedy_value(
+    problem: FactoredProblem, belief: Belief, h: int, k: int | None = None
+) -> float:
+    """V_u^{pi_G}_h(b) (k None) or V_k^{pi_G}_h(b) with the fixed set A-hat_k of x.
+
+    A-hat_k = F^{k+1}({x}); the reference's ``bounds(momdp, b, h)`` reports
+    V_k^{pi_G} with k = h - 1.
+    """
+    check_horizon(h)
+    if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 0):
+        raise ValueError(f"k: expected an integer >= 0 or None, got {k!r}")
+    reach = 0 if k is None else k + 1
+    b = _root(problem, belief, max(h, reach))
+    start = problem.cells if k is None else belief.x
+    return float(_one_tree(b, MODE_RELAXED, start, reach, h))

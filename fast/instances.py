@@ -1,0 +1,71 @@
+"""The random instances of Section VI, as exact Monitoring problems.
+
+On a width x height 4-connected grid (6 x 6 in the paper) with q_minus = q_plus = q
+and discount gamma:
+
+* x0 uniform over the cells, P(Y_i = 1) ~ U[0, 1] independently (a factored
+  prior, as the paper's "independence assumption between inference variables");
+* Case 1 (``"1"``): r_i = identity and w_i with p01 ~ U[0, 0.2], p11 ~ U[0.8, 1];
+* Case 2 (``"2-slow"``, ``"2-medium"``, ``"2-fast"``): r_i = w_i with
+  (p01, p11) ~ U[0, 0.2] x U[0.8, 1], U[0.2, 0.4] x U[0.6, 0.8] and
+  U[0.4, 0.6] x U[0.4, 0.6].
+
+Every float is drawn from the given ``np.random.Generator`` and made exact by
+``reference.exact.as_fraction`` (its shortest decimal repr), so both halves of
+the project read the same instance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reference.domains import Monitoring, grid_graph
+
+__all__ = ["CASES", "centre_cell", "paper_instance"]
+
+#: (p01 range, p11 range, unsensed) of each case of Section VI.
+CASES: dict[str, tuple[tuple[float, float], tuple[float, float], str]] = {
+    "1": ((0.0, 0.2), (0.8, 1.0), "stationary"),
+    "2-slow": ((0.0, 0.2), (0.8, 1.0), "same"),
+    "2-medium": ((0.2, 0.4), (0.6, 0.8), "same"),
+    "2-fast": ((0.4, 0.6), (0.4, 0.6), "same"),
+}
+
+
+def paper_instance(
+    rng: np.random.Generator,
+    case: str,
+    *,
+    width: int = 6,
+    height: int = 6,
+    q: float = 0.05,
+    gamma: float = 0.95,
+) -> Monitoring:
+    """One random instance of Section VI (module docstring), drawn from ``rng``.
+
+    Draws, in order: x0, the prior, then p01 and p11 of every cell.
+    """
+    if case not in CASES:
+        raise ValueError(f"case: expected one of {sorted(CASES)}, got {case!r}")
+    (lo01, hi01), (lo11, hi11), unsensed = CASES[case]
+    m = width * height
+    x0 = int(rng.integers(m))
+    prior = rng.uniform(0.0, 1.0, m)
+    p01 = rng.uniform(lo01, hi01, m)
+    p11 = rng.uniform(lo11, hi11, m)
+    return Monitoring.from_graph(
+        grid_graph(width, height),
+        x0=x0,
+        prior=[float(v) for v in prior],
+        sensed=[(float(a), float(b)) for a, b in zip(p01, p11, strict=True)],
+        unsensed=unsensed,
+        q_minus=q,
+        q_plus=q,
+        gamma=gamma,
+        grid=(width, height),
+    )
+
+
+def centre_cell(width: int = 6, height: int = 6) -> int:
+    """The cell (row height // 2, column width // 2), row-major: 21 on the 6 x 6 grid."""
+    return (height // 2) * width + width // 2

@@ -1,0 +1,220 @@
+"""The paper's 6 x 6 domain: instances, a plain recursion, and the Table I counts."""
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from fast.belief import Belief
+from fast.bounds import greedy_value, relaxed_greedy_value
+from fast.exhaustive import search
+from fast.instances import CASES, centre_cell, paper_instance
+from fast.planners import RTBSS, Exhaustive, plan
+from fast.problem import FactoredProblem
+
+TIE = 1e-12
+
+
+def ent(v: float) -> float:
+    return -sum(u * math.log(u) for u in (v, 1 - v) if u > 0)
+
+
+def sense(fp: FactoredProblem, p: list[float], a: int) -> tuple[float, list, list]:
+    """R(b, a) and the (p(z | b, a), tau(b, a, z) marginals) of both z, in plain floats."""
+    qm, qp = fp.q_minus, fp.q_plus
+    pred = [(1 - pi) * fp.rest[i][0] + pi * fp.rest[i][1] for i, pi in enumerate(p)]
+    s = (1 - p[a]) * fp.sensed[a][0] + p[a] * fp.sensed[a][1]
+    pred[a] = s
+    one = s * (1 - qp) + (1 - s) * qm
+    etas, children = [], []
+    for eta, like in ((1 - one, qp), (one, 1 - qp)):  # z = 0, z = 1
+        if eta > 0:
+            child = list(pred)
+            child[a] = s * like / eta
+            etas.append(eta)
+            children.append(child)
+    return ent(one) - s * ent(qp) - (1 - s) * ent(qm), etas, children
+
+
+def plain_value(fp: FactoredProblem, x: int, p: list[float], h: int) -> tuple[float, int, int]:
+    """(V*_h, belief nodes below the root, action nodes): eq. (3) recursed in plain
+    Python floats on the marginals, written independently of fast/."""
+    if h == 0:
+        return 0.0, 0, 0
+    best, beliefs, actions = -math.inf, 0, 0
+    for a in fp.action_set(x):
+        q, etas, children = sense(fp, p, a)
+        actions += 1
+        for eta, child in zip(etas, children, strict=True):
+            v, nb, na = plain_value(fp, a, child, h - 1)
+            q += fp.gamma * eta * v
+            beliefs, actions = beliefs + 1 + nb, actions + na
+        best = max(best, q)
+    return best, beliefs, actions
+
+
+def plain_greedy(fp: FactoredProblem, p: list[float], h: int, cells, moving: bool) -> float:
+    """V^{pi_G}_h: greedy over ``cells`` (moving: over A(a_G) next), scan with the tie rule."""
+    if h == 0:
+        return 0.0
+    best, best_r = None, -math.inf
+    for a in cells:
+        r = sense(fp, p, a)[0]
+        if r > best_r + TIE:
+            best, best_r = a, r
+    _, etas, children = sense(fp, p, best)
+    nxt = fp.action_set(best) if moving else cells
+    pairs = zip(etas, children, strict=True)
+    future = sum(e * plain_greedy(fp, c, h - 1, nxt, moving) for e, c in pairs)
+    return best_r + fp.gamma * future
+
+
+def plain_rtbss(fp: FactoredProblem, x: int, p: list[float], h: int, bound: str) -> tuple:
+    """(L_T(b), action, action nodes, pruned nodes) of fast/rtbss.py's variant of
+    Algorithm 3.2, with lower = V^{pi_G}, in plain Python."""
+    actions = fp.action_set(x)
+    value = plain_greedy(fp, p, h, actions, True)
+    rewards = [sense(fp, p, a)[0] for a in actions]
+    best = 0
+    for j in range(len(actions)):  # the greedy incumbent, with the tie rule
+        if rewards[j] > rewards[best] + TIE:
+            best = j
+    arg = actions[best]
+    uppers = []
+    for a, r in zip(actions, rewards, strict=True):  # U(b, a), U_0 = 0
+        future = 0.0
+        if h > 1:
+            cells = tuple(range(fp.cells)) if bound == "pu" else fp.relaxed_actions(a, h - 2)
+            _, etas, children = sense(fp, p, a)
+            pairs = zip(etas, children, strict=True)
+            future = sum(e * plain_greedy(fp, c, h - 1, cells, False) for e, c in pairs)
+        uppers.append(r + fp.gamma * future)
+    order = sorted(range(len(actions)), key=lambda j: -uppers[j])  # stable: ties by index
+    expanded = pruned = 0
+    for k, j in enumerate(order):
+        if not uppers[j] > value:
+            pruned += len(order) - k
+            break
+        a = actions[j]
+        q, etas, children = sense(fp, p, a)
+        expanded += 1
+        for eta, child in zip(etas, children, strict=True):
+            if h > 1:
+                v, _, n_exp, n_cut = plain_rtbss(fp, a, child, h - 1, bound)
+                q += fp.gamma * eta * v
+                expanded, pruned = expanded + n_exp, pruned + n_cut
+        if q > value + TIE:
+            value, arg = q, a
+    return value, arg, expanded, pruned
+
+
+@pytest.mark.parametrize("case", ["1", "2-medium"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_exhaustive_equals_a_plain_recursion_on_the_grid(case: str, seed: int) -> None:
+    spec = paper_instance(np.random.default_rng(seed), case)
+    fp = FactoredProblem.from_monitoring(spec)
+    rng = np.random.default_rng(100 + seed)
+    starts = [Belief(spec.x0, fp.prior), Belief(centre_cell(), rng.uniform(0, 1, 36))]
+    for belief in starts:
+        for horizon in (1, 2, 3):
+            v, beliefs, actions = plain_value(fp, belief.x, belief.p.tolist(), horizon)
+            result = search(fp, belief, horizon)
+            assert result.value == pytest.approx(v, abs=1e-9)
+            assert (result.belief_nodes, result.action_nodes) == (1 + beliefs, actions)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_paper_instances_are_exact_and_in_range(case: str) -> None:
+    spec = paper_instance(np.random.default_rng(9), case)
+    (lo01, hi01), (lo11, hi11), unsensed = CASES[case]
+    assert spec.cells == 36 and spec.grid == (6, 6) and spec.unsensed == unsensed
+    assert (spec.q_minus, spec.q_plus, spec.gamma) == (Fraction(1, 20),) * 2 + (Fraction(19, 20),)
+    for p01, p11 in spec.sensed:
+        assert isinstance(p01, Fraction) and lo01 <= p01 <= hi01 and lo11 <= p11 <= hi11
+    assert all(isinstance(p, Fraction) and 0 <= p <= 1 for p in spec.prior)
+    again = paper_instance(np.random.default_rng(9), case)
+    assert again == spec
+    fp = FactoredProblem.from_monitoring(spec)
+    assert fp.stationary == (case == "1")
+    assert fp.prior.tolist() == [float(p) for p in spec.prior]
+
+
+def test_bad_case_is_refused() -> None:
+    with pytest.raises(ValueError, match="case"):
+        paper_instance(np.random.default_rng(0), "3")
+
+
+def test_table_one_counts() -> None:
+    """The action- and belief-node means of the fast/exhaustive.py docstring."""
+    fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(0), "1"))
+    expected = {3: (3.9e2, 7.8e2), 4: (3.5e3, 7.0e3), 5: (3.2e4, 6.4e4), 6: (2.9e5, 5.8e5)}
+    for horizon, (actions, beliefs) in expected.items():
+        runs = [plan(Exhaustive(), fp, Belief(x, fp.prior), horizon) for x in range(36)]
+        assert np.mean([d.action_nodes for d in runs]) == pytest.approx(actions, rel=0.02)
+        assert np.mean([d.belief_nodes for d in runs]) == pytest.approx(beliefs, rel=0.02)
+
+
+@pytest.mark.parametrize("case", ["1", "2-fast"])
+def test_greedy_values_equal_plain_ones_on_the_grid(case: str) -> None:
+    """Large candidate sets (up to 36 cells) take the fast path of the relaxed choice."""
+    fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(7), case))
+    rng = np.random.default_rng(8)
+    for x in (0, 14, 21):
+        b = Belief(x, rng.uniform(0, 1, 36))
+        p = b.p.tolist()
+        for h in (1, 2, 3, 4):
+            assert greedy_value(fp, b, h) == pytest.approx(
+                plain_greedy(fp, p, h, fp.action_set(x), True), abs=1e-12
+            )
+            assert relaxed_greedy_value(fp, b, h) == pytest.approx(
+                plain_greedy(fp, p, h, tuple(range(36)), False), abs=1e-12
+            )
+            for k in (0, 2, 4):
+                assert relaxed_greedy_value(fp, b, h, k) == pytest.approx(
+                    plain_greedy(fp, p, h, fp.relaxed_actions(x, k), False), abs=1e-12
+                )
+
+
+@pytest.mark.parametrize("bound", ["pu", "pk"])
+@pytest.mark.parametrize("case", ["1", "2-medium"])
+def test_rtbss_equals_a_plain_rtbss_on_the_grid(case: str, bound: str) -> None:
+    fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(5), case))
+    rng = np.random.default_rng(6)
+    for x in (0, 21, 35):
+        b = Belief(x, rng.uniform(0, 1, 36))
+        for horizon in (1, 2, 3):
+            value, action, expanded, pruned = plain_rtbss(fp, x, b.p.tolist(), horizon, bound)
+            d = plan(RTBSS(bound), fp, b, horizon)
+            assert d.value == pytest.approx(value, abs=1e-12)
+            assert (d.action, d.action_nodes, d.stats["pruned_nodes"]) == (
+                action,
+                expanded,
+                pruned,
+            )
+
+
+def test_exact_ties_take_the_scan_on_the_grid() -> None:
+    """Identical cells tie exactly: the relaxed choice falls back to the index scan."""
+    spec = paper_instance(np.random.default_rng(0), "2-slow")
+    uniform = FactoredProblem.from_monitoring(spec)
+    fp = FactoredProblem(
+        prior=[0.3] * 36,
+        sensed=[[0.1, 0.9]] * 36,
+        rest=[[0.1, 0.9]] * 36,
+        q_minus=0.05,
+        q_plus=0.05,
+        gamma=0.95,
+        actions=uniform.actions,
+        x0=14,
+    )
+    b = fp.initial_belief()
+    for h in (1, 2, 3):
+        assert relaxed_greedy_value(fp, b, h) == pytest.approx(
+            plain_greedy(fp, b.p.tolist(), h, tuple(range(36)), False), abs=1e-12
+        )
+    for h in (1, 2):
+        value, action, expanded, pruned = plain_rtbss(fp, 14, b.p.tolist(), h, "pu")
+        d = plan(RTBSS("pu"), fp, b, h)
+        assert (d.action, d.action_nodes, d.stats["pruned_nodes"]) == (action, expanded, pruned)
+        assert d.value == pytest.approx(value, abs=1e-12)
