@@ -5,6 +5,10 @@ Subcommands:
 * ``exact PROBLEM.json --horizon T``: the exact reference's six values.
 * ``theory``: check the paper's claims on random instances, write reports/theory.md
   and store the certified counterexamples under proofs_check/counterexamples/.
+* ``plan PROBLEM.json --horizon T --planner ...``: one decision of a fast planner.
+* ``reproduce``: the experiments of Section VI (fast.experiments), then the reports.
+* ``report``: rewrite reports/case1.md and case2.md from stored results alone.
+* ``bench``: the benchmarks of the exact reference and of the fast planners.
 
 Bad input (a malformed problem file, a bad option, an instance too big for
 the exact reference) prints one line naming the problem and exits with 2.
@@ -16,9 +20,13 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from reference.exact import InfoNumber
 from reference.model import MOMDP, ProblemError
+
+if TYPE_CHECKING:
+    from fast.planners import Planner
 
 __all__ = ["main"]
 
@@ -134,6 +142,202 @@ def cmd_theory(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- plan ------------------------------------------------------------------------
+
+PLANNERS = ("exhaustive", "rtbss", "pomcp")
+BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k")
+
+
+def _planner_settings(args: argparse.Namespace) -> Planner:
+    from fast.planners import POMCP, RTBSS, Exhaustive
+
+    if args.bound is not None and args.planner != "rtbss":
+        raise UsageError(f"--bound applies to --planner rtbss, not {args.planner}")
+    if args.sims is not None and args.planner != "pomcp":
+        raise UsageError(f"--sims applies to --planner pomcp, not {args.planner}")
+    if args.planner == "exhaustive":
+        return Exhaustive()
+    try:
+        if args.planner == "rtbss":
+            return RTBSS(bound=args.bound or DEFAULT_BOUND)
+        return POMCP(simulations=args.sims or 1000)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+#: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
+#: Lagrangian bound (the paper's greedy bounds can prune the optimal action).
+DEFAULT_BOUND = "whittle-k"
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from fast.planners import plan
+    from fast.problem import FactoredProblem
+    from fast.tree import write_graphml
+
+    problem = FactoredProblem.from_file(args.problem)
+    settings = _planner_settings(args)
+    decision = plan(
+        settings,
+        problem,
+        None,
+        args.horizon,
+        rng=np.random.default_rng(args.seed),
+        tree=args.tree is not None,
+    )
+    if args.tree is not None:
+        write_graphml(decision.tree, args.tree)
+    out = {
+        "action": decision.action,
+        "value": decision.value,
+        "q_values": {str(a): q for a, q in sorted(decision.q_values.items())},
+        "belief_nodes": decision.belief_nodes,
+        "action_nodes": decision.action_nodes,
+        "seconds": decision.seconds,
+        "planner": args.planner,
+        "settings": {k: v for k, v in vars(settings).items()},
+    }
+    if args.json:
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{args.problem}: {settings} at T={args.horizon}")
+    print(f"action {decision.action}, value {decision.value:.10f} nats")
+    print(
+        "root Q-values: "
+        + ", ".join(f"{a}: {q:.10f}" for a, q in sorted(decision.q_values.items()))
+    )
+    print(
+        f"{decision.belief_nodes} belief nodes, {decision.action_nodes} action nodes, "
+        f"{1000 * decision.seconds:.3f} ms"
+    )
+    if args.tree is not None:
+        print(f"tree written to {args.tree}")
+    return 0
+
+
+# -- reproduce and report ----------------------------------------------------------
+
+
+def _horizons(text: str) -> tuple[int, ...]:
+    """'1-6', '2,4,6' or '3'."""
+    try:
+        if "-" in text:
+            lo, hi = (int(t) for t in text.split("-", 1))
+            values = tuple(range(lo, hi + 1))
+        else:
+            values = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected e.g. 1-6 or 2,4,6, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"horizons must be integers >= 1, got {text!r}")
+    return values
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fast.experiments import Plan, ResultStore, describe, run_tasks, tasks
+    from fast.reports import write_reports
+    from reference.theory_report import git_revision
+
+    try:
+        experiment = Plan.make(
+            full=args.full,
+            case=args.case,
+            horizons=args.horizons,
+            beliefs=args.beliefs,
+            seed=args.seed,
+        )
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    store = ResultStore(Path(args.results) / "results.sqlite")
+    try:
+        try:
+            store.check_seed(args.seed)
+        except ValueError as error:
+            raise UsageError(str(error)) from None
+        todo = [t for t in tasks(experiment) if not store.done(t)]
+        total = len(tasks(experiment))
+        print(
+            f"{total - len(todo)} of {total} tasks already stored in {store.path}", file=sys.stderr
+        )
+        store.set_meta(
+            {
+                "seed": args.seed,
+                "command": " ".join(["mabsense reproduce", *args.argv]),
+                "revision": git_revision(),
+                "plan": describe(experiment),
+            }
+        )
+        run_tasks(
+            todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
+        )
+        records, meta = store.records(experiment), store.meta()
+    finally:
+        store.close()
+    written = write_reports(records, _report_meta(meta), args.reports)
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def _report_meta(meta: dict) -> dict:
+    """The header fields of the reports, from a store's run description."""
+    plan = meta.get("plan", {})
+    return {
+        **meta,
+        "beliefs": plan.get("beliefs", "?"),
+        "horizons": ", ".join(map(str, plan.get("horizons", []))),
+    }
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fast.experiments import ResultStore, from_description
+    from fast.reports import write_reports
+
+    path = Path(args.results) / "results.sqlite"
+    if not path.exists():
+        raise UsageError(f"results: no stored results in {args.results} (run mabsense reproduce)")
+    store = ResultStore(path)
+    try:
+        meta = store.meta()
+        if "plan" not in meta:
+            raise UsageError(f"results: {path} records no plan")
+        records = store.records(from_description(meta["plan"]))
+    finally:
+        store.close()
+    for p in write_reports(records, _report_meta(meta), args.reports):
+        print(f"wrote {p}")
+    return 0
+
+
+# -- bench ---------------------------------------------------------------------------
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from tabulate import tabulate
+
+    if args.exact or not args.fast:
+        from reference import benchmark as exact_benchmark
+
+        print("exact reference: all six values of `mabsense exact` (median of 3 runs)")
+        print(tabulate(exact_benchmark.run(3), headers="keys", floatfmt=".3f"))
+        print()
+    if args.fast or not args.exact:
+        from fast import benchmark as fast_benchmark
+
+        argv = [*args.fast] if args.fast else []
+        if args.beliefs is not None:
+            argv += ["--beliefs", str(args.beliefs)]
+        return fast_benchmark.main(argv)
+    return 0
+
+
 # -- entry point -----------------------------------------------------------------
 
 
@@ -168,15 +372,56 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-store", action="store_true", help="do not store counterexamples")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(run=cmd_theory)
+
+    p = sub.add_parser("plan", help="plan one decision with a fast planner")
+    p.add_argument("problem", help="a JSON problem file")
+    p.add_argument("--horizon", "-T", type=_positive_int, required=True, help="decisions T >= 1")
+    p.add_argument("--planner", choices=PLANNERS, required=True)
+    p.add_argument(
+        "--bound",
+        choices=BOUNDS,
+        help=f"RTBSS upper bound (default {DEFAULT_BOUND}, valid; pu/pk are the paper's)",
+    )
+    p.add_argument("--sims", type=_positive_int, help="POMCP simulations (default 1000)")
+    p.add_argument("--seed", type=int, default=0, help="POMCP seed (default 0)")
+    p.add_argument("--tree", metavar="OUT.graphml", help="write the search tree as GraphML")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(run=cmd_plan)
+
+    p = sub.add_parser("reproduce", help="run the paper's experiments and write the reports")
+    p.add_argument("--full", action="store_true", help="the paper's sizes (1000 beliefs, T=1..6)")
+    p.add_argument("--case", choices=("1", "2", "all"), default="all")
+    p.add_argument("--horizons", type=_horizons, help="e.g. 1-6 (default 1-5, --full 1-6)")
+    p.add_argument("--beliefs", type=_positive_int, help="per configuration (100, --full 1000)")
+    p.add_argument("--seed", type=int, default=2015, help="seed of the experiment (2015)")
+    p.add_argument("--workers", type=_positive_int, default=1, help="local processes (1)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
+    p.add_argument("--results", default="results", help="folder of the result store (results)")
+    p.add_argument("--reports", default="reports", help="folder of the reports (reports)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(run=cmd_reproduce)
+
+    p = sub.add_parser("report", help="rewrite the reports from stored results alone")
+    p.add_argument("--results", default="results", help="folder of the result store (results)")
+    p.add_argument("--reports", default="reports", help="folder of the reports (reports)")
+    p.set_defaults(run=cmd_report)
+
+    p = sub.add_parser("bench", help="benchmarks of the exact reference and the fast planners")
+    p.add_argument("--exact", action="store_true", help="only the exact reference")
+    p.add_argument("--fast", nargs="*", metavar="KIND", help="only fast/ (kinds of fast.benchmark)")
+    p.add_argument("--beliefs", type=_positive_int, help="beliefs for the RTBSS comparisons")
+    p.set_defaults(run=cmd_bench)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
+    args.argv = argv[1:]
     try:
         return args.run(args)
-    except (ProblemError, UsageError) as error:
+    except (ProblemError, UsageError, ValueError) as error:
         print(f"mabsense {args.command}: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader (e.g. `head`) went away; not an error of ours

@@ -325,16 +325,22 @@ def run_checks(
 
 
 def git_revision() -> str:
-    """The short git revision of the working tree (with -dirty), or 'unknown'."""
+    """The short git revision of the package's checkout (with -dirty), or 'unknown'."""
+    here = Path(__file__).resolve().parent
     try:
         rev = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=here,
         ).stdout.strip()
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
             capture_output=True,
             text=True,
             check=True,
+            cwd=here,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
