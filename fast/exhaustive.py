@@ -21,19 +21,14 @@ by recursion or at the last step as R(b, a).  For a full tree with every
 p(z | b, a) > 0, belief nodes = 1 + 2 * action nodes.  tests/test_fast_planners.py
 counts a 2-cell tree by hand.
 
-Which one Table I of the paper counts.  Mean exhaustive counts over the 36 start
-cells of the 6x6 grid (every p(z | b, a) > 0 there, so the counts depend only on
-the start cell), measured by ``python -m fast.benchmark table1``:
-
-    T                    3        4        5        6
-    action nodes     3.9e2    3.5e3    3.2e4    2.9e5
-    belief nodes     7.8e2    7.0e3    6.4e4    5.8e5
-    paper, Table I   4.0e2    3.8e3    3.6e4    3.5e5
-
-The paper's "nodes" are action nodes: belief nodes are twice as many, while the
-action-node means are 3 %, 8 %, 11 % and 17 % below Table I (a gap that grows
-by about 5 % per level; the paper does not say how it counted, and we leave the
-gap unexplained).  tests/test_fast_6x6.py re-measures these figures.
+Which one Table I of the paper counts.  ``python -m fast.benchmark table1``
+prints the mean exhaustive counts over the 36 start cells of the 6x6 grid
+(every p(z | b, a) > 0 there, so the counts do not depend on the belief) beside
+Table I, and reports/case1.md does the same over the sampled beliefs: the
+paper's "nodes" are the action nodes (within a few per cent at T = 3; belief
+nodes are twice as many), with a gap that grows with T (our per-level growth is
+about 9.1, the paper's about 9.5-9.7), which we could not attribute to any
+counting convention we tried.
 """
 
 from __future__ import annotations
