@@ -324,24 +324,18 @@ def run_checks(
     return results
 
 
+def _git(*args: str) -> str:
+    """The output of a git command in the package's checkout."""
+    here = Path(__file__).resolve().parent
+    done = subprocess.run(["git", *args], capture_output=True, text=True, check=True, cwd=here)
+    return done.stdout.strip()
+
+
 def git_revision() -> str:
     """The short git revision of the package's checkout (with -dirty), or 'unknown'."""
-    here = Path(__file__).resolve().parent
     try:
-        rev = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=here,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=here,
-        ).stdout.strip()
+        rev = _git("rev-parse", "--short", "HEAD")
+        dirty = _git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return rev + ("-dirty" if dirty else "")
