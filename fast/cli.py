@@ -27,6 +27,7 @@ from reference.model import MOMDP, ProblemError
 
 if TYPE_CHECKING:
     from fast.planners import Planner
+    from fast.problem import FactoredProblem
 
 __all__ = ["main"]
 
@@ -165,6 +166,20 @@ def _planner_settings(args: argparse.Namespace) -> Planner:
         raise UsageError(str(error)) from None
 
 
+def fast_tree_size(problem: FactoredProblem, horizon: int) -> int:
+    """Belief nodes of the full belief tree (an upper bound: 2 observations per action)."""
+    memo: dict[tuple[int, int], int] = {}
+
+    def count(x: int, h: int) -> int:
+        if h == 0:
+            return 1
+        if (x, h) not in memo:
+            memo[(x, h)] = 1 + sum(2 * count(a, h - 1) for a in problem.action_set(x))
+        return memo[(x, h)]
+
+    return count(problem.x0, horizon)
+
+
 #: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
 #: Lagrangian bound (the paper's greedy bounds can prune the optimal action).
 DEFAULT_BOUND = "whittle-k"
@@ -179,6 +194,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     problem = FactoredProblem.from_file(args.problem)
     settings = _planner_settings(args)
+    if args.planner == "exhaustive":
+        size = fast_tree_size(problem, args.horizon)
+        if size > args.max_nodes:
+            raise UsageError(
+                f"about {size:.3g} belief nodes for exhaustive search at horizon {args.horizon} "
+                f"(limit {args.max_nodes:.3g}; raise it with --max-nodes, or use rtbss/pomcp)"
+            )
     decision = plan(
         settings,
         problem,
@@ -386,6 +408,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="POMCP seed (default 0)")
     p.add_argument("--tree", metavar="OUT.graphml", help="write the search tree as GraphML")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--max-nodes",
+        type=_positive_int,
+        default=10**9,
+        help="refuse exhaustive searches whose belief tree exceeds this (default 1e9)",
+    )
     p.set_defaults(run=cmd_plan)
 
     p = sub.add_parser("reproduce", help="run the paper's experiments and write the reports")

@@ -21,7 +21,7 @@ def plan_json(capsys: pytest.CaptureFixture, *argv: str) -> dict:
 
 def test_exhaustive_json_matches_the_exact_reference(capsys: pytest.CaptureFixture) -> None:
     out = plan_json(capsys, "-T", "2", "--planner", "exhaustive")
-    assert KEYS <= set(out)
+    assert set(out) >= KEYS
     exact = bounds(load(EXAMPLE).to_momdp(), horizon=2)
     assert out["value"] == pytest.approx(float(exact.V_star), abs=1e-9)
     assert out["action"] in exact.optimal_actions
@@ -59,6 +59,7 @@ def test_text_output(capsys: pytest.CaptureFixture) -> None:
         (["--planner", "rtbss", "--bound", "gittins"], "invalid choice"),
         (["--planner", "pomcp", "--sims", "0"], "must be at least 1"),
         (["--planner", "greedy"], "invalid choice"),
+        (["--planner", "exhaustive", "--max-nodes", "5"], "belief nodes for exhaustive search"),
     ],
 )
 def test_bad_options_exit_2(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
