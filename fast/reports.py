@@ -274,6 +274,36 @@ def runtime_fig2(records: list[dict], path: Path, planners: list[str]) -> None:
     plt.close(fig)
 
 
+def run_time(records: list[dict], label: Callable[[str], str]) -> list[str]:
+    """Total planner seconds per configuration and planner (wall time of the searches)."""
+    by = _group(records, "config", "planner")
+    configs = sorted({c for c, _ in by})
+    planners = sorted({p for _, p in by}, key=_planner_order)
+    rows = [
+        [label(c)]
+        + [f"{sum(r['seconds'] for r in by.get((c, p), [])):.2f}" for p in planners]
+        + [f"{sum(r['seconds'] for p in planners for r in by.get((c, p), [])):.2f}"]
+        for c in configs
+    ]
+    return [
+        "## Run time",
+        "",
+        "Seconds spent in the searches, summed over every decision of the configuration (the "
+        "run's wall time adds instance set-up and storage; see README).",
+        "",
+        _table(rows, ["configuration", *planners, "total"]),
+        "",
+    ]
+
+
+def _planner_order(name: str) -> tuple:
+    kind, _, option = name.partition("-")
+    rank = {"exhaustive": 0, "rtbss": 1, "pomcp": 2}[kind]
+    if kind == "rtbss":
+        return (rank, list(BOUND_NAMES).index(option), 0)
+    return (rank, 0, int(option) if option else 0)
+
+
 # -- the two reports --------------------------------------------------------------------
 
 
@@ -325,7 +355,14 @@ def case1(records: list[dict], meta: dict, folder: Path) -> str:
     lines += tightness(rs, bounds)
     lines += pomcp_tables(rs, pomcp)
     lines += ["## Bound violations and non-optimal RTBSS actions", ""]
+    lines += [
+        "Case 1 satisfies Properties 1-3, yet the exact reference shows that the paper's greedy "
+        "bounds are not guaranteed there either (reports/theory.md); every violation found in "
+        "this run is listed.",
+        "",
+    ]
     lines += violations(rs, bounds, lambda c: "Case 1")
+    lines += run_time(rs, lambda c: "Case 1")
     return "\n".join(lines)
 
 
@@ -403,6 +440,7 @@ def case2(records: list[dict], meta: dict, folder: Path) -> str:
             lines += tightness(sub, bounds)
     lines += ["## Bound violations and non-optimal RTBSS actions", ""]
     lines += violations(rs, bounds, lambda c: c.removeprefix("2-"))
+    lines += run_time(rs, lambda c: f"Case 2, {c.removeprefix('2-')}")
     return "\n".join(lines)
 
 
