@@ -2,6 +2,7 @@
 
     python -m fast.benchmark                 # everything, 100 beliefs
     python -m fast.benchmark rtbss --beliefs 20
+    python -m fast.benchmark whittle         # the valid bounds, Case 1 and Case 2
     python -m fast.benchmark table1          # the counts behind Table I
 
 Kinds (each prints one table; figures are medians and means over one run):
@@ -9,9 +10,19 @@ Kinds (each prints one table; figures are medians and means over one run):
 * ``warmup``: compiling (or loading from numba's cache) every kernel.
 * ``exhaustive``: belief nodes per second of exhaustive search at T = 6 from the
   centre cell (21) of a Case 1 instance (q = 0.05, gamma = 0.95); target >= 1e7/s.
-* ``rtbss``: RTBSS (pk and pu) against exhaustive search at T = 6 over N random
-  beliefs (x0 uniform, P(Y_i = 1) ~ U[0, 1]) of one Case 1 instance: mean and
-  median seconds per decision and their ratio; target >= 10x for pk.
+* ``rtbss``: RTBSS with each upper bound (pu, pk, whittle, whittle-k) against
+  exhaustive search at T = 6 over N random beliefs (x0 uniform, P(Y_i = 1) ~ U[0, 1])
+  of one Case 1 instance: mean and median ms per decision, their ratios to
+  exhaustive search, action nodes, and how often the value is V*; targets >= 10x
+  for pk (issue 3) and >= 5x for whittle-k (issue 5).
+* ``whittle``: the valid bounds (whittle, whittle-k) against exhaustive search at
+  T = 6 in Case 1 and Case 2 (medium dynamics), N beliefs each: the same figures,
+  and the tightness U(b) / V*(b) (mean and worst); target >= 5x for whittle-k.
+
+Timing (``rtbss``, ``whittle``): each belief is solved by every planner in turn
+(interleaved, so that a slower or faster spell of a shared machine hits all of
+them alike), with Python's garbage collector off during the timed loop (as
+``timeit`` does; a collection would be charged to whichever decision triggers it).
 * ``pomcp``: POMCP simulations per second at T = 6 from the centre cell; target
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
@@ -21,6 +32,7 @@ Kinds (each prints one table; figures are medians and means over one run):
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import sys
 import time
@@ -31,21 +43,23 @@ from tabulate import tabulate
 
 from fast.belief import Belief
 from fast.instances import centre_cell, paper_instance
-from fast.planners import POMCP, RTBSS, Exhaustive, Planner, plan, warm_up
+from fast.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
 from fast.problem import FactoredProblem
 
 __all__ = ["KINDS", "main", "run"]
 
-KINDS = ("warmup", "exhaustive", "rtbss", "pomcp", "table1")
+KINDS = ("warmup", "exhaustive", "rtbss", "whittle", "pomcp", "table1")
+#: Speed-up targets over exhaustive search at T = 6 (issues 3 and 5).
+TARGETS = {"rtbss pk": 10.0, "rtbss whittle-k": 5.0}
 #: The paper's Table I: mean nodes of exhaustive search at T = 3..6.
 TABLE_I = {3: 4.0e2, 4: 3.8e3, 5: 3.6e4, 6: 3.5e5}
 
 Row = dict[str, object]
 
 
-def _domain(seed: int) -> FactoredProblem:
-    """The Case 1 instance of the benchmarks, started from the centre cell."""
-    spec = paper_instance(np.random.default_rng(seed), "1")
+def _domain(seed: int, case: str = "1") -> FactoredProblem:
+    """The instance of the benchmarks (Case 1 unless ``case``), started from the centre cell."""
+    spec = paper_instance(np.random.default_rng(seed), case)
     return FactoredProblem.from_monitoring(spec.with_x0(centre_cell()))
 
 
@@ -84,14 +98,27 @@ def random_beliefs(problem: FactoredProblem, n: int, rng: np.random.Generator) -
     return [Belief(int(rng.integers(m)), rng.uniform(0.0, 1.0, m)) for _ in range(n)]
 
 
-def bench_rtbss(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
-    """RTBSS (pk, pu) against exhaustive search over random beliefs."""
-    problem = _domain(seed)
-    points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
-    planners = {"exhaustive": Exhaustive(), "rtbss pk": RTBSS("pk"), "rtbss pu": RTBSS("pu")}
-    results = {
-        name: [_timed(s, problem, b, horizon)[1] for b in points] for name, s in planners.items()
-    }
+def _interleaved(
+    problem: FactoredProblem, points: list[Belief], planners: dict[str, Planner], horizon: int
+) -> dict[str, list[Decision]]:
+    """Every planner's decision at every belief, the planners in turn at each belief."""
+    results: dict[str, list[Decision]] = {name: [] for name in planners}
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for b in points:
+            for name, settings in planners.items():
+                results[name].append(plan(settings, problem, b, horizon))
+    finally:
+        if enabled:
+            gc.enable()
+    return results
+
+
+def _speed_rows(
+    label: str, results: dict[str, list[Decision]], horizon: int, tightness: bool
+) -> list[Row]:
+    """Mean and median ms per decision, ratios to the first planner (exhaustive), nodes."""
     base = results["exhaustive"]
     base_mean = statistics.fmean(d.seconds for d in base)
     base_median = statistics.median(d.seconds for d in base)
@@ -101,17 +128,44 @@ def bench_rtbss(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row
         median = statistics.median(d.seconds for d in decisions)
         optimal = sum(abs(d.value - e.value) <= 1e-9 for d, e in zip(decisions, base, strict=True))
         row: Row = {
-            "measure": f"{name} T={horizon}, {beliefs} beliefs",
-            "mean s/decision": mean,
-            "median s/decision": median,
-            "speed-up (means)": base_mean / mean,
-            "speed-up (medians)": base_median / median,
+            "measure": f"{label}{name} T={horizon}",
+            "mean ms": 1e3 * mean,
+            "median ms": 1e3 * median,
+            "x (means)": base_mean / mean,
+            "x (medians)": base_median / median,
             "mean action nodes": statistics.fmean(d.action_nodes for d in decisions),
-            "value = V*": f"{optimal}/{beliefs}",
+            "value = V*": f"{optimal}/{len(decisions)}",
         }
-        if name == "rtbss pk":
-            row["target"] = "10x " + ("met" if base_mean / mean >= 10 else "MISSED")
+        if tightness and "root_bound" in decisions[0].stats:
+            ratios = [d.stats["root_bound"] / e.value for d, e in zip(decisions, base, strict=True)]
+            row["U/V* mean"] = statistics.fmean(ratios)
+            row["U/V* worst"] = max(ratios)
+        if name in TARGETS:
+            met = base_mean / mean >= TARGETS[name]
+            row["target"] = f"{TARGETS[name]:g}x " + ("met" if met else "MISSED")
         rows.append(row)
+    return rows
+
+
+def bench_rtbss(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
+    """RTBSS with each bound against exhaustive search over random beliefs (Case 1)."""
+    problem = _domain(seed)
+    points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
+    planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
+    planners.update({f"rtbss {b}": RTBSS(b) for b in ("pu", "pk", "whittle", "whittle-k")})
+    return _speed_rows("", _interleaved(problem, points, planners, horizon), horizon, False)
+
+
+def bench_whittle(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
+    """The valid bounds against exhaustive search in Case 1 and Case 2 (medium)."""
+    planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
+    planners.update({f"rtbss {b}": RTBSS(b) for b in ("whittle", "whittle-k")})
+    rows = []
+    for case in ("1", "2-medium"):
+        problem = _domain(seed, case)
+        points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
+        results = _interleaved(problem, points, planners, horizon)
+        rows += _speed_rows(f"Case {case}: ", results, horizon, True)
     return rows
 
 
@@ -164,6 +218,8 @@ def run(kind: str, *, seed: int = 0, beliefs: int = 100, simulations: int = 200_
         return bench_exhaustive(seed)
     if kind == "rtbss":
         return bench_rtbss(seed, beliefs=beliefs)
+    if kind == "whittle":
+        return bench_whittle(seed, beliefs=beliefs)
     if kind == "pomcp":
         return bench_pomcp(seed, simulations=simulations)
     if kind == "table1":
@@ -177,7 +233,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m fast.benchmark", description="Benchmarks of the fast planners."
     )
     parser.add_argument("kinds", nargs="*", help=f"any of {', '.join(KINDS)} (default: all)")
-    parser.add_argument("--beliefs", type=int, default=100, help="random beliefs for rtbss")
+    parser.add_argument(
+        "--beliefs", type=int, default=100, help="random beliefs for rtbss and whittle"
+    )
     parser.add_argument("--simulations", type=int, default=200_000, help="POMCP simulations")
     parser.add_argument("--seed", type=int, default=0, help="seed of the instance and beliefs")
     args = parser.parse_args(argv)

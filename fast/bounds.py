@@ -36,7 +36,17 @@ the pruning against a plain-Python RTBSS):
 * ``pu`` (1): U_h(b) = V_u^{pi_G}_h(b);
 * ``pk`` (2): U_h(b) = V_k^{pi_G}_h(b) with k = h - 1 from b's own cell x, i.e.
   the cells within graph distance h of x, A-hat_{h-1} = F^h({x}) (the reading of
-  reference/relaxations.py); at a child tau(b, a, z) this is F^{h-1}({a}).
+  reference/relaxations.py); at a child tau(b, a, z) this is F^{h-1}({a});
+* ``whittle`` (3) and ``whittle-k`` (4): U_h(b) = the grid minimum of the Lagrangian
+  bound of reference/whittle.py, plain and k-step (fast/whittle.py).  These two are
+  valid upper bounds on V*, so RTBSS with them is exact (module ``rtbss``).
+
+At h = 2 (the most numerous bounded nodes) ``node_bounds`` reads L and the
+one-step U_1 of P_k and of the k-step Lagrangian bound off the children's
+one-step rewards (``_step_rewards``) instead of evaluating trees; the sums are
+the trees' own, so the values are unchanged
+(tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid replays them
+in plain Python, tests/test_fast_whittle.py checks the Lagrangian ones exactly).
 """
 
 from __future__ import annotations
@@ -57,10 +67,13 @@ from fast.belief import (
 )
 from fast.information import (
     TIE_TOLERANCE,
+    fill_memo,
+    memo_lookup,
     mutual_information,
     root_belief,
     sensing_information,
 )
+from fast.whittle import WhittleState, one_step_bound, whittle_row
 from reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
@@ -72,6 +85,9 @@ __all__ = [
     "BOUND_NONE",
     "BOUND_PK",
     "BOUND_PU",
+    "BOUND_WHITTLE",
+    "BOUND_WHITTLE_K",
+    "bound_code",
     "greedy_action",
     "greedy_value",
     "relaxed_greedy_value",
@@ -80,8 +96,25 @@ __all__ = [
 BOUND_NONE = 0
 BOUND_PU = 1
 BOUND_PK = 2
-#: Bound names and their kernel codes (codes 3 and 4 are kept for the Whittle bounds).
-BOUND_CODES = {"none": BOUND_NONE, "pu": BOUND_PU, "pk": BOUND_PK}
+BOUND_WHITTLE = 3
+BOUND_WHITTLE_K = 4
+#: Bound names and their kernel codes.
+BOUND_CODES = {
+    "none": BOUND_NONE,
+    "pu": BOUND_PU,
+    "pk": BOUND_PK,
+    "whittle": BOUND_WHITTLE,
+    "whittle-k": BOUND_WHITTLE_K,
+}
+#: The Lagrangian variant (fast/whittle.py) of each Whittle code.
+WHITTLE_VARIANTS = {BOUND_WHITTLE: "plain", BOUND_WHITTLE_K: "k"}
+
+
+def bound_code(name: object) -> int:
+    """The kernel code of a bound name; ValueError naming the known names otherwise."""
+    if not isinstance(name, str) or name not in BOUND_CODES:
+        raise ValueError(f"bound: expected one of {sorted(BOUND_CODES)}, got {name!r}")
+    return BOUND_CODES[name]
 
 
 #: Tree kinds of the greedy-tree kernel.
@@ -264,27 +297,91 @@ def greedy_index(r: np.ndarray, n: int) -> int:
 
 
 @njit(cache=True)
-def node_bounds(code: int, lower: bool, b: LazyBelief, x: int, d: int, row: np.ndarray) -> float:
+def _step_rewards(
+    b: LazyBelief, ws: WhittleState, x: int, d: int, row: np.ndarray, trees: bool
+) -> None:
+    """ws.step_r[j, z, i] = R(tau(b, a_j, z), c_i), c_i = A(a_j)[i], at depth d + 1.
+
+    The one-step rewards at every child of b, which V^{pi_G}_1 and U_1 at the
+    children need when h = 2: a cell c != a_j keeps its version (memo), cell a_j
+    has its posterior of age 0, sensed as ``fill_memo`` would (the same bits), or
+    read off its arm tree (``trees``: a Whittle state, fast/whittle.py, whose
+    nodes hold the same bits).  Entries of an impossible z are not written.
+    """
+    for j in range(b.n_actions[x]):
+        a, s = b.actions[x, j], row[0, j]
+        pz = likelihoods(b, s)
+        here = ws.node[a] if trees else -1
+        while trees and ws.depth[here] < d:
+            here = ws.child[here, 0]
+        for i in range(b.n_actions[a]):
+            c = b.actions[a, i]
+            if c == a:
+                for z in range(2):
+                    if pz[z] > 0.0 and trees:
+                        ws.step_r[j, z, i] = ws.reward[ws.child[here, 1 + z]]
+                    elif pz[z] > 0.0:
+                        p, w = posterior(b, s, z, pz[z]), b.sensed[a]
+                        r0, r1 = b.rest_power[a, 0, 0], b.rest_power[a, 0, 1]
+                        s2 = predicted_sensed(p, r0, r1, w[0], w[1])
+                        ws.step_r[j, z, i] = sensing_information(
+                            s2, b.q_minus, b.q_plus, b.noise_minus, b.noise_plus
+                        )
+            else:
+                r = memo_lookup(b, c, d + 1)
+                value = r[1]
+                if not r[2]:
+                    value = fill_memo(b, c, d + 1)[1]
+                ws.step_r[j, 0, i], ws.step_r[j, 1, i] = value, value
+
+
+@njit(cache=True)
+def _first_max(ws: WhittleState, j: int, z: int, n: int) -> float:
+    """The greedy value at one step, R of argmax_i step_r[j, z, i] with the tie rule."""
+    best = ws.step_r[j, z, 0]
+    for i in range(1, n):
+        if ws.step_r[j, z, i] > best + TIE_TOLERANCE:
+            best = ws.step_r[j, z, i]
+    return best
+
+
+@njit(cache=True)
+def node_bounds(
+    code: int, lower: bool, b: LazyBelief, ws: WhittleState, x: int, d: int, row: np.ndarray
+) -> float:
     """U(b, a) of every action of cell x into row[2], and L(b) (lower) as the result.
 
     row[0], row[1] hold s and R(b, a) of the actions A(x) at depth d (h = T - d):
 
         U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),   U_0 = 0,
 
-    with U_{h-1} the relaxed greedy value of the code (module docstring), so
-    U(b, a) = R(b, a) at h = 1; BOUND_NONE gives +inf.  L(b) = V^{pi_G}_h(b), or
-    -inf without ``lower``.  All trees are evaluated in one evaluate_trees call.
-    The switch over bound codes is the ``bounded`` block: BOUND_PU and BOUND_PK
-    add relaxed greedy trees (``_bound_tree``); codes 3 and 4 (Whittle) go there.
+    with U_{h-1} the bound of the code (module docstring), so U(b, a) = R(b, a) at
+    h = 1; BOUND_NONE gives +inf.  L(b) = V^{pi_G}_h(b), or -inf without ``lower``.
+    The switch over bound codes is the ``bounded`` block: BOUND_PU and BOUND_PK add
+    relaxed greedy trees (``_bound_tree``), all trees are evaluated in one
+    evaluate_trees call; the Whittle codes read ``ws`` (fast/whittle.py, which the
+    search keeps at b's cell versions).
+
+    Shortcut at h = 2 (the most numerous nodes): L = R(b, a_G) + gamma sum_z p(z)
+    max_{c in A(a_G)} R(tau(b, a_G, z), c), and U_1 at the children of P_k (the
+    greedy value over F^1({a}) = A(a)) and of the k-step Whittle bound
+    (``one_step_bound``) read the children's one-step rewards of ``_step_rewards``
+    instead of greedy trees: the same sums in the same order, so the same values
+    (tests/test_fast_6x6.py replays them in plain Python).
     """
     h, n = b.horizon - d, b.n_actions[x]
+    two = h == 2
+    if two and (lower or code in (BOUND_PK, BOUND_WHITTLE_K)):
+        _step_rewards(b, ws, x, d, row, code >= BOUND_WHITTLE)
     k = 0
-    greedy_tree = lower and h > 1  # at h = 1, V^{pi_G}_1 = R(b, a_G), read off row[1]
+    greedy_tree = lower and h > 2  # at h <= 2, V^{pi_G} is read off the rewards
     if greedy_tree:
         b.tasks[0] = (MODE_GREEDY, -1, x, 0, d, h)
         k = 1
     bounded = code != BOUND_NONE and h > 1
-    if bounded:  # U_{h-1}(tau(b, a, z)) for every action a and observation z
+    stepped = two and code in (BOUND_PK, BOUND_WHITTLE_K)
+    relaxed = bounded and code < BOUND_WHITTLE and not stepped
+    if relaxed:  # U_{h-1}(tau(b, a, z)) for every action a and observation z
         for j in range(n):
             a, s = b.actions[x, j], row[0, j]
             start, radius = _bound_tree(code, a, h - 1, b.p.shape[0])
@@ -296,22 +393,40 @@ def node_bounds(code: int, lower: bool, b: LazyBelief, x: int, d: int, row: np.n
                     k += 1
     if k > 0:
         evaluate_trees(b, k)
+    if bounded and code >= BOUND_WHITTLE and not stepped:
+        whittle_row(ws, b, x, d, row)
     k = 1 if greedy_tree else 0
     for j in range(n):
         if code == BOUND_NONE:
             row[2, j] = np.inf
         elif not bounded:
             row[2, j] = row[1, j]
-        else:
+        elif relaxed or stepped:
             pz, future = likelihoods(b, row[0, j]), 0.0
+            n_next = b.n_actions[b.actions[x, j]]
             for z in range(2):
                 if pz[z] > 0.0:
-                    future += pz[z] * b.task_out[k]
-                    k += 1
+                    if relaxed:
+                        future += pz[z] * b.task_out[k]
+                        k += 1
+                    elif code == BOUND_PK:
+                        future += pz[z] * _first_max(ws, j, z, n_next)
+                    else:
+                        future += pz[z] * one_step_bound(ws, j, z, n_next)
             row[2, j] = row[1, j] + b.gamma * future
     if greedy_tree:
         return b.task_out[0]
-    return row[1, greedy_index(row[1], n)] if lower else -np.inf
+    if not lower:
+        return -np.inf
+    best = greedy_index(row[1], n)
+    if not two:
+        return row[1, best]
+    pz, future = likelihoods(b, row[0, best]), 0.0
+    n_next = b.n_actions[b.actions[x, best]]
+    for z in range(2):
+        if pz[z] > 0.0:
+            future += pz[z] * _first_max(ws, best, z, n_next)
+    return row[1, best] + b.gamma * future
 
 
 @njit(cache=True)

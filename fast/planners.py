@@ -4,8 +4,8 @@
     decision.action, decision.value, decision.q_values, decision.belief_nodes, ...
 
 * :class:`Exhaustive` — eq. (3) over the full belief tree (fast/exhaustive.py).
-* :class:`RTBSS` — branch and bound with V^{pi_G} and a relaxed greedy bound
-  (fast/rtbss.py, fast/bounds.py).
+* :class:`RTBSS` — branch and bound with V^{pi_G} and a relaxed greedy bound or a
+  valid Lagrangian bound (fast/rtbss.py, fast/bounds.py, fast/whittle.py).
 * :class:`POMCP` — UCT over the belief MDP with the exact reward (fast/pomcp.py).
 
 Counts follow the convention of fast/exhaustive.py (belief nodes and action
@@ -26,9 +26,10 @@ import numpy as np
 
 from fast import exhaustive, pomcp, rtbss
 from fast.belief import Belief, check_belief, initial_belief
-from fast.bounds import BOUND_CODES, greedy_value, relaxed_greedy_value
+from fast.bounds import bound_code, greedy_value, relaxed_greedy_value
 from fast.problem import FactoredProblem
 from fast.tree import record_graph
+from fast.whittle import whittle_bound, whittle_curve, whittle_point
 from reference.value_iteration import check_horizon
 
 __all__ = ["POMCP", "RTBSS", "Decision", "Exhaustive", "Planner", "plan", "warm_up"]
@@ -48,8 +49,11 @@ class RTBSS:
 
     Attributes:
         bound: the upper bound U, default ``"pk"``: ``"none"`` (+inf, then RTBSS is
-            exhaustive search), ``"pu"`` (V_u^{pi_G}, all cells sensable) or
-            ``"pk"`` (V_k^{pi_G}, k = h - 1: the cells within distance h of x).
+            exhaustive search), ``"pu"`` (V_u^{pi_G}, all cells sensable),
+            ``"pk"`` (V_k^{pi_G}, k = h - 1: the cells within distance h of x; the
+            paper's greedy bounds, not valid in general), ``"whittle"`` or
+            ``"whittle-k"`` (the Lagrangian bound of reference/whittle.py, plain or
+            k-step: valid, so RTBSS returns V* and an optimal action; fast/whittle.py).
         lower: the lower bound L, default ``"greedy"`` (V^{pi_G}, with the greedy
             action as the incumbent) or ``"none"`` (-inf).
     """
@@ -58,8 +62,7 @@ class RTBSS:
     lower: str = "greedy"
 
     def __post_init__(self) -> None:
-        if self.bound not in BOUND_CODES:
-            raise ValueError(f"bound: expected one of {sorted(BOUND_CODES)}, got {self.bound!r}")
+        bound_code(self.bound)
         if self.lower not in LOWER_BOUNDS:
             raise ValueError(f"lower: expected one of {list(LOWER_BOUNDS)}, got {self.lower!r}")
 
@@ -165,7 +168,7 @@ def _plan_tree_search(
     if settings is None:
         result, stats = exhaustive.search(problem, belief, horizon, record=tree), {}
     else:
-        code, lower = BOUND_CODES[settings.bound], settings.lower == "greedy"
+        code, lower = bound_code(settings.bound), settings.lower == "greedy"
         result, stats = rtbss.search(problem, belief, horizon, code, lower, record=tree)
     return Decision(
         action=result.action,
@@ -230,11 +233,16 @@ def warm_up() -> float:
         x0=0,
     )
     rng = np.random.default_rng(0)
-    for settings in (Exhaustive(), RTBSS("none"), RTBSS("pu"), RTBSS("pk", "none"), POMCP(8)):
+    every = (Exhaustive(), RTBSS("none"), RTBSS("pu"), RTBSS("pk", "none"), POMCP(8))
+    for settings in (*every, RTBSS("whittle"), RTBSS("whittle-k")):
         plan(settings, problem, None, 2, rng=rng, tree=True)
+        plan(settings, problem, None, 4, rng=rng)  # the Whittle kernels of t >= 3
     plan(POMCP(8, rollout="greedy"), problem, None, 2, rng=rng)
     b = initial_belief(problem)
     greedy_value(problem, b, 2)
     relaxed_greedy_value(problem, b, 2)
     relaxed_greedy_value(problem, b, 2, 1)
+    whittle_bound(problem, b, 2, "k")
+    whittle_point(problem, b, 2, 0)
+    whittle_curve(problem, b, 2)
     return time.perf_counter() - start

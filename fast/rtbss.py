@@ -20,11 +20,15 @@ remaining decisions at b:
 * U enters in the sort and the cut: U(b, a) = R(b, a) + gamma sum_z p(z | b, a)
   U_{h-1}(tau(b, a, z)) with U_0 = 0 and U_h from the bound code (fast/bounds.py:
   none = +inf, pu = V_u^{pi_G}_h, pk = V_k^{pi_G}_h with k = h - 1 from the child's
-  own cell).  Actions are sorted by U decreasing, ties by index (a stable sort),
-  and expanded while U(b, a_i) > L_T(b), strictly: the first failure prunes the
-  rest, as U is sorted.  At h = 1, U(b, a) = R(b, a) = Q_1(b, a) (no bound code
-  changes the last step), so with ``lower`` every last-step action is cut
-  (L_T(b) = max_a R(b, a) already) and V_1 is exact.
+  own cell, whittle / whittle-k = the grid minimum of the Lagrangian bound, plain
+  or k-step from the child's own cell, fast/whittle.py).  With a Whittle code the
+  search moves each touched cell's arm-tree node along with its lazy belief
+  (``sense_cell``/``restore_cell`` next to ``touch``/``untouch``).  Actions are
+  sorted by U decreasing, ties by index (a stable sort), and expanded while
+  U(b, a_i) > L_T(b), strictly: the first failure prunes the rest, as U is sorted.
+  At h = 1, U(b, a) = R(b, a) = Q_1(b, a) (no bound code changes the last step), so
+  with ``lower`` every last-step action is cut (L_T(b) = max_a R(b, a) already)
+  and V_1 is exact.
 * An expanded action replaces the incumbent only if it is larger by more than
   TIE_TOLERANCE (exact ties stay with the earlier action, fast/information.py).
 
@@ -33,7 +37,11 @@ with ``bound="none"`` the value is V* and the counts are those of exhaustive
 search; with ``pu``/``pk`` the greedy bounds are not valid in general
 (fast/bounds.py), so it asserts only V^{pi_G} <= value = the Q the search computed
 for the returned action <= Q*(b, action) <= V* (every value RTBSS returns is the
-value of a policy it can follow).  tests/test_fast_6x6.py::
+value of a policy it can follow); with ``whittle``/``whittle-k`` (valid bounds) the
+value is V* and the action is exactly optimal, there and in
+tests/test_fast_whittle.py (``test_rtbss_whittle_is_optimal``,
+``test_counterexamples``; ``test_search_bounds_equal_the_exact_ones`` checks every
+recorded U(b, a) against the exact bound).  tests/test_fast_6x6.py::
 test_rtbss_equals_a_plain_rtbss_on_the_grid replays this docstring in plain Python
 on the 6 x 6 grid: same value, action, expanded and pruned counts.
 
@@ -50,7 +58,7 @@ import numpy as np
 from numba import njit
 
 from fast.belief import LazyBelief, likelihoods, posterior, touch, untouch
-from fast.bounds import greedy_index, node_bounds
+from fast.bounds import BOUND_WHITTLE, WHITTLE_VARIANTS, greedy_index, node_bounds
 from fast.exhaustive import SearchResult, run_search
 from fast.information import TIE_TOLERANCE, fill_memo, memo_lookup
 from fast.tree import (
@@ -62,6 +70,7 @@ from fast.tree import (
     Trace,
     add_node,
 )
+from fast.whittle import WhittleState, restore_cell, search_state, sense_cell
 
 if TYPE_CHECKING:
     from fast.belief import Belief
@@ -98,12 +107,15 @@ def _prune(b: LazyBelief, tr: Trace, x: int, d: int, k: int, me: int) -> None:
 
 
 @njit(cache=True)
-def _expand(b: LazyBelief, tr: Trace, x: int, d: int, code: int, lower: bool, me: int) -> float:
+def _expand(
+    b: LazyBelief, tr: Trace, x: int, d: int, code: int, lower: bool, ws: WhittleState, me: int
+) -> float:
     """L_T(b) at a lazy belief of depth d in cell x, h = T - d >= 1 (module docstring).
 
     Leaves s, R, U and the searched Q (NaN if not expanded) of each action in
     tr.rows[d], L(b) in tr.rows[d, 4, 0] and the chosen index in tr.best[d].
     Fields are read where they are used (fast/belief.py, performance notes).
+    With a Whittle bound, ``ws`` follows every touch (``sense_cell``).
     """
     h, n = b.horizon - d, b.n_actions[x]
     for j in range(n):
@@ -112,7 +124,7 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, code: int, lower: bool, me
         if not found:
             s, r = fill_memo(b, a, d)
         tr.rows[d, S_ROW, j], tr.rows[d, R_ROW, j], tr.rows[d, Q_ROW, j] = s, r, np.nan
-    value = node_bounds(code, lower, b, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
+    value = node_bounds(code, lower, b, ws, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
     arg = greedy_index(tr.rows[d, R_ROW], n) if lower else -1
     tr.rows[d, L_ROW, 0] = value
     _sort_by_bound(tr.rows[d, U_ROW], tr.order[d], n)
@@ -137,7 +149,11 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, code: int, lower: bool, me
                 below = 0.0
                 if h > 1:
                     old = touch(b, a, posterior(b, s, z, eta), d + 1)
-                    below = _expand(b, tr, a, d + 1, code, lower, child)
+                    whittle = code >= BOUND_WHITTLE
+                    saved = sense_cell(ws, a, d, z) if whittle else 0
+                    below = _expand(b, tr, a, d + 1, code, lower, ws, child)
+                    if whittle:
+                        restore_cell(ws, a, saved)
                     untouch(b, a, old)
                     future += eta * below
                 if tr.on:
@@ -170,13 +186,13 @@ def search(
     ``lower_bound`` L(b) (None without ``lower``), ``pruned_actions`` (root
     actions not expanded) and ``pruned_nodes``.
     """
-    value, tr, rec, seconds = run_search(
-        problem,
-        belief,
-        horizon,
-        record,
-        lambda b, t, me: _expand(b, t, belief.x, 0, code, lower, me),
-    )
+    variant = WHITTLE_VARIANTS.get(code)
+
+    def kernel(b: LazyBelief, t: Trace, me: int) -> float:
+        ws = search_state(problem, belief, horizon, variant)  # timed with the search
+        return _expand(b, t, belief.x, 0, code, lower, ws, me)
+
+    value, tr, rec, seconds = run_search(problem, belief, horizon, record, kernel)
     actions = problem.action_set(belief.x)
     rows, counts = tr.rows[0], tr.counts
     chosen = actions[int(tr.best[0])]

@@ -51,6 +51,10 @@ def check_against_reference(spec: Monitoring, horizon: int) -> None:
     )
     for bound in ("pu", "pk"):
         check_rtbss_is_a_policy_value(plan(RTBSS(bound), fp, b, horizon), ref)
+    for bound in ("whittle", "whittle-k"):  # valid bounds: RTBSS is exact (fast/whittle.py)
+        valid = plan(RTBSS(bound), fp, b, horizon)
+        assert valid.value == pytest.approx(v_star, abs=TOL)
+        assert valid.action in ref.optimal_actions
 
 
 def check_rtbss_is_a_policy_value(decision: Decision, ref: Bounds) -> None:
@@ -117,8 +121,13 @@ PLANNERS = {
     "rtbss-pu": RTBSS("pu"),
     "rtbss-pk": RTBSS("pk"),
     "rtbss-pk-nolower": RTBSS("pk", lower="none"),
+    "rtbss-whittle": RTBSS("whittle"),
+    "rtbss-whittle-k": RTBSS("whittle-k"),
+    "rtbss-whittle-k-nolower": RTBSS("whittle-k", lower="none"),
     "pomcp": POMCP(2000),
 }
+#: Planners that are exact: the full tree, or RTBSS with a valid upper bound (fast/whittle.py).
+EXACT = ("exhaustive", "rtbss-none", "rtbss-whittle", "rtbss-whittle-k", "rtbss-whittle-k-nolower")
 
 
 @pytest.mark.parametrize("planner", list(PLANNERS))
@@ -133,8 +142,9 @@ def test_every_planner_on_every_case(name: str, planner: str) -> None:
     assert d.seconds >= 0 and d.belief_nodes >= 1
     if planner != "pomcp":
         assert d.value <= float(ref.q_values[d.action]) + TOL
-    if planner in ("exhaustive", "rtbss-none"):
+    if planner in EXACT:
         assert d.value == pytest.approx(float(ref.V_star), abs=TOL)
+        assert d.action in ref.optimal_actions
 
 
 def test_rtbss_prunes_on_the_paper_domain() -> None:
@@ -157,6 +167,7 @@ def test_rtbss_prunes_on_the_paper_domain() -> None:
         (lambda fp, b: plan(Exhaustive(), fp, Belief(0, [0.5]), 2), "1 marginals, the problem"),
         (lambda fp, b: plan(Exhaustive(), fp, Belief(5, [0.5, 0.5]), 2), "belief x: cell 5"),
         (lambda fp, b: RTBSS("whittle-x"), "bound: expected one of"),
+        (lambda fp, b: RTBSS(None), "bound: expected one of"),
         (lambda fp, b: RTBSS("pk", lower="random"), "lower: expected one of"),
         (lambda fp, b: plan(POMCP(), fp, b, 2), "POMCP needs rng"),
         (lambda fp, b: POMCP(simulations=0), "simulations"),
@@ -177,7 +188,7 @@ def test_recursive_kernels_have_one_signature() -> None:
     """numba's cache segfaults on recursive functions compiled for two signatures
     (issue #6713), e.g. when called with a literal; fast/exhaustive.py run_search."""
     fp = FactoredProblem.from_file(PROBLEMS / "two_cells_case1.json")
-    for planner in (Exhaustive(), RTBSS("pk"), RTBSS("none", lower="none")):
+    for planner in (Exhaustive(), RTBSS("pk"), RTBSS("none", lower="none"), RTBSS("whittle-k")):
         plan(planner, fp, None, 3, tree=True)
     for kernel in (exhaustive._value, rtbss._expand):
         assert len(kernel.signatures) == 1
