@@ -58,7 +58,8 @@ AGREE_TOL = 1e-9
 
 CONFIGS = ("1", "2-slow", "2-medium", "2-fast")
 CONFIG_ID = {c: i + 1 for i, c in enumerate(CONFIGS)}
-RTBSS_BOUNDS = ("pu", "pk")
+#: The paper's greedy bounds and the valid Lagrangian bounds (issue 5).
+RTBSS_BOUNDS = ("pu", "pk", "whittle", "whittle-k")
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Planners: frozen settings dataclasses and one call, ``plan``, that returns a Decision.
 
-    decision = plan(RTBSS(bound="pk"), problem, belief, horizon=6)
+    decision = plan(RTBSS(bound="whittle-k"), problem, belief, horizon=6)
     decision.action, decision.value, decision.q_values, decision.belief_nodes, ...
 
 * :class:`Exhaustive` — eq. (3) over the full belief tree (fast/exhaustive.py).
@@ -48,7 +48,7 @@ class RTBSS:
     """RTBSS branch and bound (Ross et al. 2008, Algorithm 3.2; fast/rtbss.py).
 
     Attributes:
-        bound: the upper bound U, default ``"pk"``: ``"none"`` (+inf, then RTBSS is
+        bound: the upper bound U, default ``"whittle-k"`` (valid): ``"none"`` (+inf, then RTBSS is
             exhaustive search), ``"pu"`` (V_u^{pi_G}, all cells sensable),
             ``"pk"`` (V_k^{pi_G}, k = h - 1: the cells within distance h of x; the
             paper's greedy bounds, not valid in general), ``"whittle"`` or
@@ -58,7 +58,7 @@ class RTBSS:
             action as the incumbent) or ``"none"`` (-inf).
     """
 
-    bound: str = "pk"
+    bound: str = "whittle-k"
     lower: str = "greedy"
 
     def __post_init__(self) -> None:
