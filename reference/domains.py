@@ -4,7 +4,7 @@ An agent stands on a cell x of an undirected graph with cells 0..M-1.  Its
 actions are A(x) = {x} + N(x): action a moves it to cell a and senses Y_a, a
 binary target-presence variable of that cell.  Each Y_i is a two-state Markov
 chain: it moves by w_i when it is sensed (a = i) and by r_i otherwise, and the
-sensor reads z' in {0, 1} with (eq. 10)
+sensor reads z' in {0, 1} with (eq. 12)
 
     p(z' = 0 | y'_a = 0) = 1 - q_minus,     p(z' = 0 | y'_a = 1) = q_plus.
 
@@ -70,8 +70,8 @@ class Monitoring:
         sensed: w_i = (p01, p11) for every cell.
         unsensed: ``"stationary"`` (r_i = identity, Case 1), ``"same"``
             (r_i = w_i, Case 2), or r_i = (p01, p11) for every cell.
-        q_minus: false-negative probability of eq. (10).
-        q_plus: false-positive probability of eq. (10).
+        q_minus: false-negative probability of eq. (12).
+        q_plus: false-positive probability of eq. (12).
         gamma: the discount factor.
         grid: (width, height) when the graph is a grid, else None.
     """
@@ -180,7 +180,7 @@ class Monitoring:
         return self.unsensed[i]
 
     def observation_row(self, y: int) -> tuple[Fraction, Fraction]:
-        """(p(z'=0 | y'_a = y), p(z'=1 | y'_a = y)), eq. (10)."""
+        """(p(z'=0 | y'_a = y), p(z'=1 | y'_a = y)), eq. (12)."""
         p0 = 1 - self.q_minus if y == 0 else self.q_plus
         return (p0, 1 - p0)
 

@@ -10,7 +10,7 @@ are read exactly, 0.05 -> 1/20; NaN and infinities are refused)::
       "prior": ["1/10", "3/20"],            # P(Y_i = 1) per cell
       "sensed": {"p01": ["1/5", "3/20"], "p11": ["1", "4/5"]},   # w_i
       "unsensed": "stationary",             # or "same", or {"p01": ..., "p11": ...}
-      "q_minus": "1/20", "q_plus": "1/20",  # eq. (10)
+      "q_minus": "1/20", "q_plus": "1/20",  # eq. (12)
       "gamma": "19/20"
     }
 
