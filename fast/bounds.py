@@ -47,6 +47,14 @@ one-step rewards (``_step_rewards``) instead of evaluating trees; the sums are
 the trees' own, so the values are unchanged
 (tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid replays them
 in plain Python, tests/test_fast_whittle.py checks the Lagrangian ones exactly).
+At h = 3 in a stationary problem (Case 1, where a cell's reward does not depend
+on its age) ``node_bounds`` writes out the two small trees too: U_2 of P_k at the
+children (``_two_step_relaxed``: F^2({a})'s rewards gathered once per action, the
+three scans of each tree substitute the sensed cells' posterior rewards) and
+L = V^{pi_G}_3 (``_greedy_three``), with the scans, tie rule and sums of
+evaluate_trees, so again the same values (tests/test_fast_6x6.py::
+test_rtbss_equals_a_plain_rtbss_on_the_grid at T = 3 and
+test_rtbss_pk_below_the_root_on_the_grid at T = 4).
 """
 
 from __future__ import annotations
@@ -346,6 +354,152 @@ def _first_max(ws: WhittleState, j: int, z: int, n: int) -> float:
 
 
 @njit(cache=True)
+def _two_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
+    """row[2, j] = U(b, a_j) of BOUND_PK at h = 3 in a stationary problem (Case 1).
+
+    U_2 at tau(b, a_j, z) is the relaxed greedy value over S = F^2({a_j}):
+
+        U_2 = R_c* + gamma * sum_z' p(z' | c*) max'_{c in S} R(tau(tau(b, a_j, z), c*, z'), c),
+
+    c* = argmax'_{c in S} R(tau(b, a_j, z), c), where max' and argmax' are the
+    index-order scans with the tie rule (TIE_TOLERANCE) of evaluate_trees.  Only
+    a_j (then c*) differs from b, and in a stationary problem a cell's reward does
+    not depend on its age or the depth (rest_power is the identity, memo_depth =
+    0), so S's rewards are gathered once at depth d + 1 and the three scans of
+    each tree substitute a_j's posterior reward and then c*'s.  The rewards,
+    likelihoods, posteriors and sums are those of the greedy tree, computed the
+    same way in the same order, so the values are unchanged
+    (tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid replays
+    RTBSS in plain Python at T = 3 and T = 4, where these nodes are bounded).
+    """
+    n, qm, qp = b.n_actions[x], b.q_minus, b.q_plus
+    width = 0
+    for j in range(n):
+        width = max(width, b.reach_size[b.actions[x, j], 2])
+    vs, vr = np.empty(width), np.empty(width)
+    for j in range(n):
+        a, s = b.actions[x, j], row[0, j]
+        size, ia = b.reach_size[a, 2], -1
+        for i in range(size):
+            c = b.reach_list[a, 2, i]
+            if c == a:
+                ia = i
+            else:
+                cs, cr, found = memo_lookup(b, c, d + 1)
+                if not found:
+                    cs, cr = fill_memo(b, c, d + 1)
+                vs[i], vr[i] = cs, cr
+        pz, future = likelihoods(b, s), 0.0
+        for z in range(2):
+            if not pz[z] > 0.0:
+                continue
+            pa = posterior(b, s, z, pz[z])  # a_j at depth d + 1, age 0
+            if ia >= 0:
+                sa = predicted_sensed(
+                    pa, b.rest_power[a, 0, 0], b.rest_power[a, 0, 1], b.sensed[a, 0], b.sensed[a, 1]
+                )
+                vs[ia] = sa
+                vr[ia] = sensing_information(sa, qm, qp, b.noise_minus, b.noise_plus)
+            best, best_r = -1, -np.inf
+            for i in range(size):
+                if vr[i] > best_r + TIE_TOLERANCE:
+                    best, best_r = i, vr[i]
+            c, best_s = b.reach_list[a, 2, best], vs[best]
+            e, acc = _likelihoods(best_s, qm, qp), 0.0
+            for z2 in range(2):
+                if e[z2] > 0.0:
+                    pc = _posterior(best_s, z2, e[z2], qm, qp)  # c* at depth d + 2, age 0
+                    sc = predicted_sensed(
+                        pc,
+                        b.rest_power[c, 0, 0],
+                        b.rest_power[c, 0, 1],
+                        b.sensed[c, 0],
+                        b.sensed[c, 1],
+                    )
+                    rc = sensing_information(sc, qm, qp, b.noise_minus, b.noise_plus)
+                    top = -np.inf
+                    for i in range(size):
+                        r = rc if i == best else vr[i]
+                        if r > top + TIE_TOLERANCE:
+                            top = r
+                    acc += e[z2] * top
+            future += pz[z] * (best_r + b.gamma * acc)
+        row[2, j] = row[1, j] + b.gamma * future
+
+
+@njit(cache=True, inline="always")
+def _greedy_scan(b: LazyBelief, here: int, dd: int, c1: int, r1: float, c2: int, r2: float):
+    """(index, s, R) of the greedy choice over A(here) at depth dd with the tie rule,
+    cell c1 (then c2, which wins if both) at reward r1 (r2), others from the memo;
+    s is that of the memo (-1.0 for c1 or c2, whose s the caller holds)."""
+    best, best_s, best_r = -1, -1.0, -np.inf
+    for j in range(b.n_actions[here]):
+        c = b.actions[here, j]
+        s = -1.0
+        if c == c2:
+            r = r2
+        elif c == c1:
+            r = r1
+        else:
+            s, r, found = memo_lookup(b, c, dd)
+            if not found:
+                s, r = 0.0, np.nan
+        if r != r:
+            s, r = fill_memo(b, c, dd)
+        if r > best_r + TIE_TOLERANCE:
+            best, best_s, best_r = j, s, r
+    return best, best_s, best_r
+
+
+@njit(cache=True)
+def _greedy_three(b: LazyBelief, x: int, d: int, row: np.ndarray) -> float:
+    """L(b) = V^{pi_G}_3(b) in a stationary problem, the greedy tree of evaluate_trees
+    (MODE_GREEDY, h = 3) written out:
+
+        V_3 = R(b, a_G) + gamma sum_z p(z) [R(b1, c1) + gamma sum_z' p(z') max'_{A(c1)} R(b2, .)],
+
+    b1 = tau(b, a_G, z), c1 = argmax'_{A(a_G)} R(b1, .), b2 = tau(b1, c1, z'), with the
+    index-order scans and tie rule of evaluate_trees, the same rewards (a sensed
+    cell's posterior at age 0; in a stationary problem its reward at age 1 is the
+    same, the memo's), and the same sums in the same order, so the same value
+    (tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid).
+    """
+    qm, qp, gamma = b.q_minus, b.q_plus, b.gamma
+    ja = greedy_index(row[1], b.n_actions[x])
+    a, s = b.actions[x, ja], row[0, ja]
+    e, acc = likelihoods(b, s), 0.0
+    for z in range(2):
+        if not e[z] > 0.0:
+            continue
+        sa = predicted_sensed(
+            posterior(b, s, z, e[z]),
+            b.rest_power[a, 0, 0],
+            b.rest_power[a, 0, 1],
+            b.sensed[a, 0],
+            b.sensed[a, 1],
+        )
+        ra = sensing_information(sa, qm, qp, b.noise_minus, b.noise_plus)
+        j1, s1, r1 = _greedy_scan(b, a, d + 1, a, ra, -1, 0.0)
+        c1 = b.actions[a, j1]
+        if c1 == a:
+            s1 = sa
+        e1, acc1 = likelihoods(b, s1), 0.0
+        for z1 in range(2):
+            if e1[z1] > 0.0:
+                s2 = predicted_sensed(
+                    posterior(b, s1, z1, e1[z1]),
+                    b.rest_power[c1, 0, 0],
+                    b.rest_power[c1, 0, 1],
+                    b.sensed[c1, 0],
+                    b.sensed[c1, 1],
+                )
+                r2 = sensing_information(s2, qm, qp, b.noise_minus, b.noise_plus)
+                acc1 += e1[z1] * _greedy_scan(b, c1, d + 2, a, ra, c1, r2)[2]
+        acc += e[z] * (r1 + gamma * acc1)
+    return row[1, ja] + gamma * acc
+
+
+@njit(cache=True)
 def node_bounds(
     code: int, lower: bool, b: LazyBelief, ws: WhittleState, x: int, d: int, row: np.ndarray
 ) -> float:
@@ -367,20 +521,24 @@ def node_bounds(
     greedy value over F^1({a}) = A(a)) and of the k-step Whittle bound
     (``one_step_bound``) read the children's one-step rewards of ``_step_rewards``
     instead of greedy trees: the same sums in the same order, so the same values
-    (tests/test_fast_6x6.py replays them in plain Python).
+    (tests/test_fast_6x6.py replays them in plain Python).  Shortcut at h = 3 in a
+    stationary problem: BOUND_PK's U by ``_two_step_relaxed`` and L by
+    ``_greedy_three`` (module docstring).
     """
     h, n = b.horizon - d, b.n_actions[x]
     two = h == 2
     if two and (lower or code in (BOUND_PK, BOUND_WHITTLE_K)):
         _step_rewards(b, ws, x, d, row, code >= BOUND_WHITTLE)
     k = 0
-    greedy_tree = lower and h > 2  # at h <= 2, V^{pi_G} is read off the rewards
+    greedy_three = lower and h == 3 and b.memo_depth == 0  # _greedy_three
+    greedy_tree = lower and h > 2 and not greedy_three  # at h <= 2: the rewards
     if greedy_tree:
         b.tasks[0] = (MODE_GREEDY, -1, x, 0, d, h)
         k = 1
     bounded = code != BOUND_NONE and h > 1
     stepped = two and code in (BOUND_PK, BOUND_WHITTLE_K)
-    relaxed = bounded and code < BOUND_WHITTLE and not stepped
+    three = h == 3 and code == BOUND_PK and b.memo_depth == 0  # _two_step_relaxed
+    relaxed = bounded and code < BOUND_WHITTLE and not stepped and not three
     if relaxed:  # U_{h-1}(tau(b, a, z)) for every action a and observation z
         for j in range(n):
             a, s = b.actions[x, j], row[0, j]
@@ -395,12 +553,16 @@ def node_bounds(
         evaluate_trees(b, k)
     if bounded and code >= BOUND_WHITTLE and not stepped:
         whittle_row(ws, b, x, d, row)
+    if three:
+        _two_step_relaxed(b, x, d, row)
     k = 1 if greedy_tree else 0
     for j in range(n):
         if code == BOUND_NONE:
             row[2, j] = np.inf
         elif not bounded:
             row[2, j] = row[1, j]
+        elif three:
+            pass  # row[2] is filled by _two_step_relaxed
         elif relaxed or stepped:
             pz, future = likelihoods(b, row[0, j]), 0.0
             n_next = b.n_actions[b.actions[x, j]]
@@ -416,6 +578,8 @@ def node_bounds(
             row[2, j] = row[1, j] + b.gamma * future
     if greedy_tree:
         return b.task_out[0]
+    if greedy_three:
+        return _greedy_three(b, x, d, row)
     if not lower:
         return -np.inf
     best = greedy_index(row[1], n)

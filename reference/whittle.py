@@ -303,7 +303,9 @@ class Arm:
 def arms_from_monitoring(
     spec: Monitoring, belief_marginals: Sequence[Fraction] | None = None
 ) -> tuple[Arm, ...]:
-    """The cells of a monitoring instance as arms (Section V): Y_i with w_i, r_i (eq. 11) and the sensor of eq. (12).
+    """The cells of a monitoring instance as arms (Section V): Y_i, w_i, r_i of eq. (11).
+
+    The sensor is that of eq. (12).
 
     ``belief_marginals`` gives P(Y_i = 1) per cell (default ``spec.prior``);
     the cells are independent, so these marginals are the whole belief.

@@ -218,3 +218,16 @@ def test_exact_ties_take_the_scan_on_the_grid() -> None:
         d = plan(RTBSS("pu"), fp, b, h)
         assert (d.action, d.action_nodes, d.stats["pruned_nodes"]) == (action, expanded, pruned)
         assert d.value == pytest.approx(value, abs=1e-12)
+
+
+def test_rtbss_pk_below_the_root_on_the_grid() -> None:
+    """At T = 4 the h = 3 nodes (fast/bounds.py: _two_step_relaxed, _greedy_three)
+    sit below the root, with cells touched on the search path."""
+    fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(5), "1"))
+    rng = np.random.default_rng(16)
+    for x in (0, 21):
+        b = Belief(x, rng.uniform(0, 1, 36))
+        value, action, expanded, pruned = plain_rtbss(fp, x, b.p.tolist(), 4, "pk")
+        d = plan(RTBSS("pk"), fp, b, 4)
+        assert d.value == pytest.approx(value, abs=1e-12)
+        assert (d.action, d.action_nodes, d.stats["pruned_nodes"]) == (action, expanded, pruned)
