@@ -22,7 +22,7 @@ import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from reference.exact import InfoNumber
+from reference.exact import InfoNumber, compare
 from reference.model import MOMDP, ProblemError
 
 if TYPE_CHECKING:
@@ -80,6 +80,20 @@ def exact_tree_size(problem: MOMDP, horizon: int) -> int:
     return count(problem.x0, horizon) + 2 * relaxed
 
 
+def _lagrangian(spec: object, horizon: int) -> dict:
+    """The valid Lagrangian bounds (reference/whittle.py) at the file's prior, by name.
+
+    B_lagrangian is the plain variant, B_lagrangian_k the k-step one; each is the
+    certified smallest B(lambda) found (grid, then exact cutting planes).
+    """
+    from reference.whittle import lagrangian_minimum
+
+    return {
+        "B_lagrangian": lagrangian_minimum(spec, None, horizon, "plain"),
+        "B_lagrangian_k": lagrangian_minimum(spec, None, horizon, "k"),
+    }
+
+
 def cmd_exact(args: argparse.Namespace) -> int:
     from reference.problem_file import load
     from reference.relaxations import bounds
@@ -94,6 +108,11 @@ def cmd_exact(args: argparse.Namespace) -> int:
         )
     result = bounds(problem, horizon=args.horizon)
     values = result.values()
+    inequalities = result.inequalities()
+    lagrangian = _lagrangian(spec, args.horizon) if args.lagrangian else {}
+    for name, minimum in lagrangian.items():
+        values[name] = minimum.value
+        inequalities[f"V_star <= {name}"] = compare(result.V_star, minimum.value) <= 0
     if args.json:
         out = {name: _exact_json(v) for name, v in values.items()}
         out["optimal_actions"] = list(result.optimal_actions)
@@ -101,7 +120,9 @@ def cmd_exact(args: argparse.Namespace) -> int:
         out["horizon"] = args.horizon
         out["k"] = result.k
         out["q_values"] = {str(a): _exact_json(q) for a, q in result.q_values.items()}
-        out["inequalities"] = result.inequalities()
+        out["inequalities"] = inequalities
+        if lagrangian:
+            out["lagrangian_lambda"] = {n: str(m.lam) for n, m in lagrangian.items()}
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
@@ -120,8 +141,12 @@ def cmd_exact(args: argparse.Namespace) -> int:
     print(f"optimal actions: {list(result.optimal_actions)}")
     print(f"greedy action:   {result.greedy_action}")
     print()
-    checks = [(claim, "holds" if ok else "FAILS") for claim, ok in result.inequalities().items()]
-    print(tabulate(checks, headers=["paper's (in)equality", "on this instance"]))
+    for name, minimum in lagrangian.items():
+        print(f"{name}: minimum over lambda at lambda = {minimum.lam}")
+    if lagrangian:
+        print()
+    checks = [(claim, "holds" if ok else "FAILS") for claim, ok in inequalities.items()]
+    print(tabulate(checks, headers=["(in)equality", "on this instance"]))
     return 0
 
 
@@ -379,6 +404,11 @@ def _parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=200_000,
         help="refuse instances whose estimated belief trees exceed this (default 200000)",
+    )
+    p.add_argument(
+        "--lagrangian",
+        action="store_true",
+        help="also the valid Lagrangian (Whittle) bounds B_lagrangian, B_lagrangian_k",
     )
     p.set_defaults(run=cmd_exact)
 

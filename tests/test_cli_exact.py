@@ -68,3 +68,24 @@ def test_too_many_cells_for_the_reference(tmp_path: Path, capsys: pytest.Capture
     path.write_text(json.dumps(data))
     assert main(["exact", str(path), "-T", "1"]) == 2
     assert "exact reference handles at most" in capsys.readouterr().err
+
+
+def test_lagrangian_bounds(capsys: pytest.CaptureFixture) -> None:
+    """--lagrangian adds the valid bounds; on the issue's example they hold where the
+    greedy bounds fail, and they are the reference's certified minima."""
+    from fractions import Fraction
+
+    from reference.whittle import lagrangian_bound, lagrangian_minimum
+
+    assert main(["exact", EXAMPLE, "-T", "2", "--json", "--lagrangian"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    spec = load(EXAMPLE)
+    for key, variant in (("B_lagrangian", "plain"), ("B_lagrangian_k", "k")):
+        minimum = lagrangian_minimum(spec, None, 2, variant)
+        assert out[key]["exact"] == str(minimum.value)
+        lam = Fraction(out["lagrangian_lambda"][key])
+        assert str(lagrangian_bound(spec, None, 2, lam, variant)) == out[key]["exact"]
+        assert out["inequalities"][f"V_star <= {key}"] is True
+    assert out["inequalities"]["V_star <= V_u_greedy"] is False
+    assert main(["exact", EXAMPLE, "-T", "2", "--lagrangian"]) == 0
+    assert "V_star <= B_lagrangian_k  holds" in capsys.readouterr().out
