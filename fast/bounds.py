@@ -55,6 +55,16 @@ L = V^{pi_G}_3 (``_greedy_three``), with the scans, tie rule and sums of
 evaluate_trees, so again the same values (tests/test_fast_6x6.py::
 test_rtbss_equals_a_plain_rtbss_on_the_grid at T = 3 and
 test_rtbss_pk_below_the_root_on_the_grid at T = 4).
+With more decisions left, BOUND_PK's U in a stationary problem is computed the
+same way: ``_three_step_relaxed`` at h = 4 (seven scans of F^3({a})'s gathered
+rewards per tree) and ``_deep_relaxed`` at h >= 5 (a depth-first walk that
+overwrites and restores the sensed cells' entries).  A sensed cell's posterior
+(s, R) at age 0 depends only on its version and z in a stationary problem, so
+``_fresh_reward`` memoises it in the memo columns 1 and 2 that such a problem
+leaves unused, for cells read at their current version (all the shortcuts above
+use it).  Same values again (tests/test_fast_6x6.py::
+test_three_step_relaxed_equals_the_tree_on_the_grid compares U and L with
+evaluate_trees bit for bit at h = 2..6, at the root and below it).
 """
 
 from __future__ import annotations
@@ -312,9 +322,10 @@ def _step_rewards(
 
     The one-step rewards at every child of b, which V^{pi_G}_1 and U_1 at the
     children need when h = 2: a cell c != a_j keeps its version (memo), cell a_j
-    has its posterior of age 0, sensed as ``fill_memo`` would (the same bits), or
-    read off its arm tree (``trees``: a Whittle state, fast/whittle.py, whose
-    nodes hold the same bits).  Entries of an impossible z are not written.
+    has its posterior of age 0, sensed as ``fill_memo`` would (the same bits;
+    ``_fresh_reward``, memoised in a stationary problem), or read off its arm
+    tree (``trees``: a Whittle state, fast/whittle.py, whose nodes hold the same
+    bits).  Entries of an impossible z are not written.
     """
     for j in range(b.n_actions[x]):
         a, s = b.actions[x, j], row[0, j]
@@ -329,12 +340,7 @@ def _step_rewards(
                     if pz[z] > 0.0 and trees:
                         ws.step_r[j, z, i] = ws.reward[ws.child[here, 1 + z]]
                     elif pz[z] > 0.0:
-                        p, w = posterior(b, s, z, pz[z]), b.sensed[a]
-                        r0, r1 = b.rest_power[a, 0, 0], b.rest_power[a, 0, 1]
-                        s2 = predicted_sensed(p, r0, r1, w[0], w[1])
-                        ws.step_r[j, z, i] = sensing_information(
-                            s2, b.q_minus, b.q_plus, b.noise_minus, b.noise_plus
-                        )
+                        ws.step_r[j, z, i] = _fresh_reward(b, a, s, z, pz[z])[1]
             else:
                 r = memo_lookup(b, c, d + 1)
                 value = r[1]
@@ -393,13 +399,8 @@ def _two_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
         for z in range(2):
             if not pz[z] > 0.0:
                 continue
-            pa = posterior(b, s, z, pz[z])  # a_j at depth d + 1, age 0
-            if ia >= 0:
-                sa = predicted_sensed(
-                    pa, b.rest_power[a, 0, 0], b.rest_power[a, 0, 1], b.sensed[a, 0], b.sensed[a, 1]
-                )
-                vs[ia] = sa
-                vr[ia] = sensing_information(sa, qm, qp, b.noise_minus, b.noise_plus)
+            if ia >= 0:  # a_j at depth d + 1, age 0
+                vs[ia], vr[ia] = _fresh_reward(b, a, s, z, pz[z])
             best, best_r = -1, -np.inf
             for i in range(size):
                 if vr[i] > best_r + TIE_TOLERANCE:
@@ -408,15 +409,10 @@ def _two_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
             e, acc = _likelihoods(best_s, qm, qp), 0.0
             for z2 in range(2):
                 if e[z2] > 0.0:
-                    pc = _posterior(best_s, z2, e[z2], qm, qp)  # c* at depth d + 2, age 0
-                    sc = predicted_sensed(
-                        pc,
-                        b.rest_power[c, 0, 0],
-                        b.rest_power[c, 0, 1],
-                        b.sensed[c, 0],
-                        b.sensed[c, 1],
-                    )
-                    rc = sensing_information(sc, qm, qp, b.noise_minus, b.noise_plus)
+                    if best == ia:  # c* at depth d + 2, age 0
+                        rc = _sensed_reward(b, c, best_s, z2, e[z2])[1]
+                    else:
+                        rc = _fresh_reward(b, c, best_s, z2, e[z2])[1]
                     top = -np.inf
                     for i in range(size):
                         r = rc if i == best else vr[i]
@@ -425,6 +421,205 @@ def _two_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
                     acc += e[z2] * top
             future += pz[z] * (best_r + b.gamma * acc)
         row[2, j] = row[1, j] + b.gamma * future
+
+
+@njit(cache=True, inline="always")
+def _pick(vr: np.ndarray, size: int, i1: int, r1: float, i2: int, r2: float) -> int:
+    """The index-order scan with the tie rule over vr[:size], entry i1 (then i2, which
+    wins if both) read as r1 (r2): the index of the greedy choice."""
+    best, best_r = -1, -np.inf
+    for i in range(size):
+        r = r2 if i == i2 else (r1 if i == i1 else vr[i])
+        if r > best_r + TIE_TOLERANCE:
+            best, best_r = i, r
+    return best
+
+
+@njit(cache=True, inline="always")
+def _sensed_reward(b: LazyBelief, c: int, s: float, z: int, e: float) -> tuple[float, float]:
+    """(s, R) of sensing cell c again right after it was sensed with s and seen z
+    (likelihood e): its posterior at age 0, as evaluate_trees' fill_memo computes it."""
+    p = _posterior(s, z, e, b.q_minus, b.q_plus)
+    s2 = predicted_sensed(
+        p, b.rest_power[c, 0, 0], b.rest_power[c, 0, 1], b.sensed[c, 0], b.sensed[c, 1]
+    )
+    return s2, sensing_information(s2, b.q_minus, b.q_plus, b.noise_minus, b.noise_plus)
+
+
+@njit(cache=True, inline="always")
+def _fresh_reward(b: LazyBelief, c: int, s: float, z: int, e: float) -> tuple[float, float]:
+    """``_sensed_reward`` of a cell c whose s is that of its current version, memoised.
+
+    In a stationary problem (memo_depth = 0) the memo uses only column 0, and the
+    result depends only on c's version (its s, then z and e = p(z) from s), so with
+    T >= 3 columns 1 + z keep it, tagged version + 1 (a zero tag never matches): the
+    same bits as computing it (tests/test_fast_6x6.py::
+    test_three_step_relaxed_equals_the_tree_on_the_grid).
+    """
+    if b.memo_depth != 0 or b.horizon < 3:
+        return _sensed_reward(b, c, s, z, e)
+    col, tag = 1 + z, b.version[c] + 1
+    if b.memo_v[c, col] == tag:
+        return b.memo_s[c, col], b.memo_r[c, col]
+    s2, r2 = _sensed_reward(b, c, s, z, e)
+    b.memo_s[c, col], b.memo_r[c, col], b.memo_v[c, col] = s2, r2, tag
+    return s2, r2
+
+
+@njit(cache=True)
+def _three_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
+    """row[2, j] = U(b, a_j) of BOUND_PK at h = 4 in a stationary problem (Case 1).
+
+    U_3 at b1 = tau(b, a_j, z) is the relaxed greedy value over S = F^3({a_j}):
+
+        U_3 = R(b1, c1) + gamma sum_z1 p(z1 | c1) [R(b2, c2)
+              + gamma sum_z2 p(z2 | c2) max'_{c in S} R(tau(b2, c2, z2), c)],
+
+    c1 = argmax'_{c in S} R(b1, c), b2 = tau(b1, c1, z1), c2 = argmax'_{c in S} R(b2, c),
+    where max' and argmax' are the index-order scans with the tie rule
+    (TIE_TOLERANCE) of evaluate_trees (whose fast path for large sets picks the
+    same cell).  As in ``_two_step_relaxed``: only a_j, c1 and c2 differ from b,
+    and in a stationary problem a cell's (s, R) does not depend on its age or the
+    depth (rest_power is the identity, memo_depth = 0, the root table is the same
+    at every depth), so S's rewards are gathered once at depth d + 1 and the seven
+    scans of each tree substitute the sensed cells' posterior rewards (the latest
+    sensing of a cell wins).  The likelihoods, posteriors, rewards and sums are
+    those of the greedy tree, computed the same way in the same order, so the
+    values are unchanged (tests/test_fast_6x6.py::
+    test_three_step_relaxed_equals_the_tree_on_the_grid compares them with
+    evaluate_trees bit for bit, and test_rtbss_pk_below_the_root_on_the_grid
+    replays RTBSS in plain Python at T = 4, where the root is such a node).
+    """
+    n, qm, qp, gamma = b.n_actions[x], b.q_minus, b.q_plus, b.gamma
+    width = 0
+    for j in range(n):
+        width = max(width, b.reach_size[b.actions[x, j], 3])
+    vs, vr = np.empty(width), np.empty(width)
+    for j in range(n):
+        a, s = b.actions[x, j], row[0, j]
+        size, ia = b.reach_size[a, 3], -1
+        for i in range(size):
+            c = b.reach_list[a, 3, i]
+            if c == a:
+                ia = i
+            else:
+                cs, cr, found = memo_lookup(b, c, d + 1)
+                if not found:
+                    cs, cr = fill_memo(b, c, d + 1)
+                vs[i], vr[i] = cs, cr
+        pz, future = likelihoods(b, s), 0.0
+        for z in range(2):
+            if not pz[z] > 0.0:
+                continue
+            if ia >= 0:  # a_j at depth d + 1, age 0
+                vs[ia], vr[ia] = _fresh_reward(b, a, s, z, pz[z])
+            i1 = _pick(vr, size, -1, 0.0, -1, 0.0)
+            c1, s1 = b.reach_list[a, 3, i1], vs[i1]
+            e1, acc1 = _likelihoods(s1, qm, qp), 0.0
+            for z1 in range(2):
+                if not e1[z1] > 0.0:
+                    continue
+                if i1 == ia:  # c1 at depth d + 2
+                    sc1, rc1 = _sensed_reward(b, c1, s1, z1, e1[z1])
+                else:
+                    sc1, rc1 = _fresh_reward(b, c1, s1, z1, e1[z1])
+                i2 = _pick(vr, size, i1, rc1, -1, 0.0)
+                s2, r2 = (sc1, rc1) if i2 == i1 else (vs[i2], vr[i2])
+                c2 = b.reach_list[a, 3, i2]
+                e2, acc2 = _likelihoods(s2, qm, qp), 0.0
+                for z2 in range(2):
+                    if e2[z2] > 0.0:
+                        if i2 in (i1, ia):  # c2 at depth d + 3
+                            rc2 = _sensed_reward(b, c2, s2, z2, e2[z2])[1]
+                        else:
+                            rc2 = _fresh_reward(b, c2, s2, z2, e2[z2])[1]
+                        i3 = _pick(vr, size, i1, rc1, i2, rc2)
+                        r3 = rc2 if i3 == i2 else (rc1 if i3 == i1 else vr[i3])
+                        acc2 += e2[z2] * r3
+                acc1 += e1[z1] * (r2 + gamma * acc2)
+            future += pz[z] * (vr[i1] + gamma * acc1)
+        row[2, j] = row[1, j] + gamma * future
+
+
+@njit(cache=True)
+def _deep_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
+    """row[2, j] = U(b, a_j) of BOUND_PK at any h >= 2 in a stationary problem (Case 1;
+    node_bounds uses it at h >= 5).
+
+    U_{h-1} at tau(b, a_j, z) is the relaxed greedy value over S = F^{h-1}({a_j}),
+    the greedy tree of evaluate_trees (MODE_RELAXED) evaluated the way of
+    ``_three_step_relaxed``: S's (s, R) are gathered once per action at depth
+    d + 1 (in a stationary problem they do not depend on the age or depth), and
+    the depth-first walk over the tree overwrites the entry of each sensed cell
+    with its posterior (s, R) at age 0 on the way down and restores it on the way
+    up, so every scan sees the rewards evaluate_trees reads; the scans (index
+    order, tie rule), likelihoods, posteriors and sums (z = 0 then 1, R + gamma *
+    sum) are the tree's, so the values are unchanged (tests/test_fast_6x6.py::
+    test_three_step_relaxed_equals_the_tree_on_the_grid checks it against
+    evaluate_trees bit for bit at h = 2..6).
+    """
+    n, qm, qp, gamma, hh = b.n_actions[x], b.q_minus, b.q_plus, b.gamma, b.horizon - d - 1
+    width = 0
+    for j in range(n):
+        width = max(width, b.reach_size[b.actions[x, j], hh])
+    vs, vr = np.empty(width), np.empty(width)
+    picked, branch = np.empty(hh, dtype=np.int64), np.empty(hh, dtype=np.int64)
+    e, acc, saved = np.empty((hh, 2)), np.empty(hh), np.empty((hh, 2))
+    for j in range(n):
+        a, s = b.actions[x, j], row[0, j]
+        size, ia = b.reach_size[a, hh], -1
+        for i in range(size):
+            c = b.reach_list[a, hh, i]
+            if c == a:
+                ia = i
+            else:
+                cs, cr, found = memo_lookup(b, c, d + 1)
+                if not found:
+                    cs, cr = fill_memo(b, c, d + 1)
+                vs[i], vr[i] = cs, cr
+        pz, future = likelihoods(b, s), 0.0
+        for z in range(2):
+            if not pz[z] > 0.0:
+                continue
+            if ia >= 0:  # a_j at depth d + 1, age 0
+                vs[ia], vr[ia] = _fresh_reward(b, a, s, z, pz[z])
+            lv, val, down = 0, 0.0, True
+            while True:
+                if down:
+                    i = _pick(vr, size, -1, 0.0, -1, 0.0)
+                    if lv == hh - 1:  # the last decision: V = R
+                        val, down = vr[i], False
+                        continue
+                    picked[lv], branch[lv], acc[lv] = i, 0, 0.0
+                    e[lv, 0], e[lv, 1] = _likelihoods(vs[i], qm, qp)
+                else:  # back from a child with value val
+                    if lv == 0:
+                        break
+                    lv -= 1
+                    i = picked[lv]
+                    vs[i], vr[i] = saved[lv, 0], saved[lv, 1]
+                    acc[lv] += e[lv, branch[lv]] * val
+                    branch[lv] += 1
+                zz = branch[lv]
+                while zz < 2 and e[lv, zz] <= 0.0:
+                    zz += 1
+                branch[lv] = zz
+                i = picked[lv]
+                if zz == 2:
+                    val, down = vr[i] + gamma * acc[lv], False
+                    continue
+                saved[lv, 0], saved[lv, 1] = vs[i], vr[i]
+                fresh = i != ia  # vs[i] is that of the cell's current version
+                for up in range(lv):
+                    fresh = fresh and picked[up] != i
+                c = b.reach_list[a, hh, i]
+                if fresh:
+                    vs[i], vr[i] = _fresh_reward(b, c, vs[i], zz, e[lv, zz])
+                else:
+                    vs[i], vr[i] = _sensed_reward(b, c, vs[i], zz, e[lv, zz])
+                lv, down = lv + 1, True
+            future += pz[z] * val
+        row[2, j] = row[1, j] + gamma * future
 
 
 @njit(cache=True, inline="always")
@@ -464,36 +659,25 @@ def _greedy_three(b: LazyBelief, x: int, d: int, row: np.ndarray) -> float:
     same, the memo's), and the same sums in the same order, so the same value
     (tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid).
     """
-    qm, qp, gamma = b.q_minus, b.q_plus, b.gamma
+    gamma = b.gamma
     ja = greedy_index(row[1], b.n_actions[x])
     a, s = b.actions[x, ja], row[0, ja]
     e, acc = likelihoods(b, s), 0.0
     for z in range(2):
         if not e[z] > 0.0:
             continue
-        sa = predicted_sensed(
-            posterior(b, s, z, e[z]),
-            b.rest_power[a, 0, 0],
-            b.rest_power[a, 0, 1],
-            b.sensed[a, 0],
-            b.sensed[a, 1],
-        )
-        ra = sensing_information(sa, qm, qp, b.noise_minus, b.noise_plus)
+        sa, ra = _fresh_reward(b, a, s, z, e[z])
         j1, s1, r1 = _greedy_scan(b, a, d + 1, a, ra, -1, 0.0)
         c1 = b.actions[a, j1]
         if c1 == a:
             s1 = sa
         e1, acc1 = likelihoods(b, s1), 0.0
         for z1 in range(2):
+            if e1[z1] > 0.0 and c1 == a:
+                r2 = _sensed_reward(b, c1, s1, z1, e1[z1])[1]
+            elif e1[z1] > 0.0:
+                r2 = _fresh_reward(b, c1, s1, z1, e1[z1])[1]
             if e1[z1] > 0.0:
-                s2 = predicted_sensed(
-                    posterior(b, s1, z1, e1[z1]),
-                    b.rest_power[c1, 0, 0],
-                    b.rest_power[c1, 0, 1],
-                    b.sensed[c1, 0],
-                    b.sensed[c1, 1],
-                )
-                r2 = sensing_information(s2, qm, qp, b.noise_minus, b.noise_plus)
                 acc1 += e1[z1] * _greedy_scan(b, c1, d + 2, a, ra, c1, r2)[2]
         acc += e[z] * (r1 + gamma * acc1)
     return row[1, ja] + gamma * acc
@@ -521,9 +705,11 @@ def node_bounds(
     greedy value over F^1({a}) = A(a)) and of the k-step Whittle bound
     (``one_step_bound``) read the children's one-step rewards of ``_step_rewards``
     instead of greedy trees: the same sums in the same order, so the same values
-    (tests/test_fast_6x6.py replays them in plain Python).  Shortcut at h = 3 in a
-    stationary problem: BOUND_PK's U by ``_two_step_relaxed`` and L by
-    ``_greedy_three`` (module docstring).
+    (tests/test_fast_6x6.py replays them in plain Python).  Shortcuts in a
+    stationary problem: BOUND_PK's U by ``_two_step_relaxed`` (h = 3),
+    ``_three_step_relaxed`` (h = 4) and ``_deep_relaxed`` (h >= 5), and L by
+    ``_greedy_three`` (h = 3) (module docstring; tests/test_fast_6x6.py::
+    test_three_step_relaxed_equals_the_tree_on_the_grid).
     """
     h, n = b.horizon - d, b.n_actions[x]
     two = h == 2
@@ -538,7 +724,9 @@ def node_bounds(
     bounded = code != BOUND_NONE and h > 1
     stepped = two and code in (BOUND_PK, BOUND_WHITTLE_K)
     three = h == 3 and code == BOUND_PK and b.memo_depth == 0  # _two_step_relaxed
-    relaxed = bounded and code < BOUND_WHITTLE and not stepped and not three
+    four = h == 4 and code == BOUND_PK and b.memo_depth == 0  # _three_step_relaxed
+    deep = h > 4 and code == BOUND_PK and b.memo_depth == 0  # _deep_relaxed
+    relaxed = bounded and code < BOUND_WHITTLE and not (stepped or three or four or deep)
     if relaxed:  # U_{h-1}(tau(b, a, z)) for every action a and observation z
         for j in range(n):
             a, s = b.actions[x, j], row[0, j]
@@ -555,14 +743,18 @@ def node_bounds(
         whittle_row(ws, b, x, d, row)
     if three:
         _two_step_relaxed(b, x, d, row)
+    if four:
+        _three_step_relaxed(b, x, d, row)
+    if deep:
+        _deep_relaxed(b, x, d, row)
     k = 1 if greedy_tree else 0
     for j in range(n):
         if code == BOUND_NONE:
             row[2, j] = np.inf
         elif not bounded:
             row[2, j] = row[1, j]
-        elif three:
-            pass  # row[2] is filled by _two_step_relaxed
+        elif three or four or deep:
+            pass  # row[2] is filled by _two_step_relaxed, _three_step_relaxed, _deep_relaxed
         elif relaxed or stepped:
             pz, future = likelihoods(b, row[0, j]), 0.0
             n_next = b.n_actions[b.actions[x, j]]

@@ -5,13 +5,25 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from numba import njit
 
-from fast.belief import Belief
-from fast.bounds import greedy_value, relaxed_greedy_value
+from fast.belief import Belief, likelihoods, posterior, touch
+from fast.bounds import (
+    BOUND_PK,
+    MODE_GREEDY,
+    MODE_RELAXED,
+    _root,
+    evaluate_trees,
+    greedy_value,
+    node_bounds,
+    relaxed_greedy_value,
+)
 from fast.exhaustive import search
+from fast.information import fill_memo, memo_lookup
 from fast.instances import CASES, centre_cell, paper_instance
 from fast.planners import RTBSS, Exhaustive, plan
 from fast.problem import FactoredProblem
+from fast.whittle import search_state
 
 TIE = 1e-12
 
@@ -231,3 +243,81 @@ def test_rtbss_pk_below_the_root_on_the_grid() -> None:
         d = plan(RTBSS("pk"), fp, b, 4)
         assert d.value == pytest.approx(value, abs=1e-12)
         assert (d.action, d.action_nodes, d.stats["pruned_nodes"]) == (action, expanded, pruned)
+
+
+@njit
+def _tree_bounds(b, x: int, d: int, row: np.ndarray, upper: np.ndarray) -> float:
+    """upper[j] = U(b, a_j) of BOUND_PK from evaluate_trees alone (no shortcut), the
+    sums in node_bounds' order; returns L(b) = the greedy tree's value."""
+    h, n = b.horizon - d, b.n_actions[x]
+    b.tasks[0] = (MODE_GREEDY, -1, x, 0, d, h)
+    k = 1
+    for j in range(n):
+        a, s = b.actions[x, j], row[0, j]
+        pz = likelihoods(b, s)
+        for z in range(2):
+            if pz[z] > 0.0:
+                b.tasks[k] = (MODE_RELAXED, a, a, h - 1, d + 1, h - 1)
+                b.task_value[k] = posterior(b, s, z, pz[z])
+                k += 1
+    evaluate_trees(b, k)
+    k = 1
+    for j in range(n):
+        pz, future = likelihoods(b, row[0, j]), 0.0
+        for z in range(2):
+            if pz[z] > 0.0:
+                future += pz[z] * b.task_out[k]
+                k += 1
+        upper[j] = row[1, j] + b.gamma * future
+    return b.task_out[0]
+
+
+@njit
+def _row_at(b, x: int, d: int, row: np.ndarray) -> int:
+    """s and R of A(x) at depth d into row[0], row[1] (as fast/rtbss.py does); |A(x)|."""
+    for j in range(b.n_actions[x]):
+        a = b.actions[x, j]
+        s, r, found = memo_lookup(b, a, d)
+        if not found:
+            s, r = fill_memo(b, a, d)
+        row[0, j], row[1, j] = s, r
+    return b.n_actions[x]
+
+
+@njit
+def _touch_seen(b, a: int) -> None:
+    """Sense cell a at the root and see z = 1: the child at depth 1 (fast/rtbss.py)."""
+    s = memo_lookup(b, a, 0)[0]
+    touch(b, a, posterior(b, s, 1, likelihoods(b, s)[1]), 1)
+
+
+@pytest.mark.parametrize("tied", [False, True])
+def test_three_step_relaxed_equals_the_tree_on_the_grid(tied: bool) -> None:
+    """node_bounds' stationary shortcuts for BOUND_PK (fast/bounds.py: _step_rewards,
+    _two_step_relaxed, _three_step_relaxed, _deep_relaxed, _greedy_three, with the
+    memo of _fresh_reward cold and warm) give evaluate_trees' U and L bit for bit,
+    at the root and one step below it (a cell touched on the search path), h = 2..6;
+    ``tied``: marginals from three values, so cells tie exactly."""
+    fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(5), "1"))
+    rng = np.random.default_rng(17)
+    for x in (0, 21, 35):
+        p = rng.choice([0.2, 0.5, 0.7], 36) if tied else rng.uniform(0, 1, 36)
+        belief = Belief(x, p)
+        for horizon in (2, 3, 4, 5, 6):
+            for below in (False, True) if horizon > 2 else (False,):  # h >= 2
+                b = _root(fp, belief, horizon)
+                ws = search_state(fp, belief, horizon, None)
+                here, d = x, 0
+                if below:
+                    here, d = int(fp.action_set(x)[-1]), 1
+                    _touch_seen(b, here)
+                row = np.zeros((5, 9))
+                upper = np.zeros(9)
+                n = _row_at(b, here, d, row)
+                for _ in range(2):  # the second time with _fresh_reward's memo filled
+                    lower = node_bounds(BOUND_PK, True, b, ws, here, d, row)
+                    tree_lower = _tree_bounds(b, here, d, row, upper)
+                    assert [float(u).hex() for u in row[2, :n]] == [
+                        float(u).hex() for u in upper[:n]
+                    ]
+                    assert float(lower).hex() == float(tree_lower).hex()
