@@ -359,6 +359,29 @@ def _first_max(ws: WhittleState, j: int, z: int, n: int) -> float:
     return best
 
 
+@njit(cache=True, inline="always")
+def _gather(
+    b: LazyBelief, a: int, radius: int, d: int, vs: np.ndarray, vr: np.ndarray
+) -> tuple[int, int]:
+    """(s, R) at depth d of every cell of F^radius({a}) but a into vs, vr (set order).
+
+    Returns the set's size and a's index in it (-1 if absent); a's entry is left
+    for the caller, which substitutes its posterior reward per observation.  The
+    values are ``memo_lookup``/``fill_memo``'s, as the greedy tree reads them.
+    """
+    size, ia = b.reach_size[a, radius], -1
+    for i in range(size):
+        c = b.reach_list[a, radius, i]
+        if c == a:
+            ia = i
+        else:
+            cs, cr, found = memo_lookup(b, c, d)
+            if not found:
+                cs, cr = fill_memo(b, c, d)
+            vs[i], vr[i] = cs, cr
+    return size, ia
+
+
 @njit(cache=True)
 def _two_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
     """row[2, j] = U(b, a_j) of BOUND_PK at h = 3 in a stationary problem (Case 1).
@@ -385,16 +408,7 @@ def _two_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
     vs, vr = np.empty(width), np.empty(width)
     for j in range(n):
         a, s = b.actions[x, j], row[0, j]
-        size, ia = b.reach_size[a, 2], -1
-        for i in range(size):
-            c = b.reach_list[a, 2, i]
-            if c == a:
-                ia = i
-            else:
-                cs, cr, found = memo_lookup(b, c, d + 1)
-                if not found:
-                    cs, cr = fill_memo(b, c, d + 1)
-                vs[i], vr[i] = cs, cr
+        size, ia = _gather(b, a, 2, d + 1, vs, vr)
         pz, future = likelihoods(b, s), 0.0
         for z in range(2):
             if not pz[z] > 0.0:
@@ -497,16 +511,7 @@ def _three_step_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
     vs, vr = np.empty(width), np.empty(width)
     for j in range(n):
         a, s = b.actions[x, j], row[0, j]
-        size, ia = b.reach_size[a, 3], -1
-        for i in range(size):
-            c = b.reach_list[a, 3, i]
-            if c == a:
-                ia = i
-            else:
-                cs, cr, found = memo_lookup(b, c, d + 1)
-                if not found:
-                    cs, cr = fill_memo(b, c, d + 1)
-                vs[i], vr[i] = cs, cr
+        size, ia = _gather(b, a, 3, d + 1, vs, vr)
         pz, future = likelihoods(b, s), 0.0
         for z in range(2):
             if not pz[z] > 0.0:
@@ -567,16 +572,7 @@ def _deep_relaxed(b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
     e, acc, saved = np.empty((hh, 2)), np.empty(hh), np.empty((hh, 2))
     for j in range(n):
         a, s = b.actions[x, j], row[0, j]
-        size, ia = b.reach_size[a, hh], -1
-        for i in range(size):
-            c = b.reach_list[a, hh, i]
-            if c == a:
-                ia = i
-            else:
-                cs, cr, found = memo_lookup(b, c, d + 1)
-                if not found:
-                    cs, cr = fill_memo(b, c, d + 1)
-                vs[i], vr[i] = cs, cr
+        size, ia = _gather(b, a, hh, d + 1, vs, vr)
         pz, future = likelihoods(b, s), 0.0
         for z in range(2):
             if not pz[z] > 0.0:
