@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 from reference.exact import InfoNumber, compare
@@ -63,21 +63,30 @@ def exact_tree_size(problem: MOMDP, horizon: int) -> int:
     universal relaxation (P_u and P_k share beliefs but not values).
     """
     z = len(problem.observations)
+    successors = lambda x: [problem.successor[(x, a)] for a in problem.actions[x]]  # noqa: E731
+    branching = len(problem.action_order) * z
+    relaxed = sum(branching**d for d in range(horizon + 1))
+    return belief_tree_size(problem.x0, successors, z, horizon) + 2 * relaxed
+
+
+def belief_tree_size(
+    x0: object, successors: Callable[[object], Sequence[object]], z: int, horizon: int
+) -> int:
+    """Belief nodes of a full belief tree to depth ``horizon`` from internal state x0.
+
+    Every action leads to internal state ``successors(x)[i]`` and branches on all z
+    observations; 1 + sum over actions of z * size(successor, h - 1), memoised.
+    """
     memo: dict[tuple[object, int], int] = {}
 
     def count(x: object, h: int) -> int:
         if h == 0:
             return 1
-        key = (x, h)
-        if key not in memo:
-            memo[key] = 1 + sum(
-                z * count(problem.successor[(x, a)], h - 1) for a in problem.actions[x]
-            )
-        return memo[key]
+        if (x, h) not in memo:
+            memo[(x, h)] = 1 + sum(z * count(y, h - 1) for y in successors(x))
+        return memo[(x, h)]
 
-    branching = len(problem.action_order) * z
-    relaxed = sum(branching**d for d in range(horizon + 1))
-    return count(problem.x0, horizon) + 2 * relaxed
+    return count(x0, horizon)
 
 
 def _lagrangian(spec: object, horizon: int) -> dict:
@@ -193,16 +202,7 @@ def _planner_settings(args: argparse.Namespace) -> Planner:
 
 def fast_tree_size(problem: FactoredProblem, horizon: int) -> int:
     """Belief nodes of the full belief tree (an upper bound: 2 observations per action)."""
-    memo: dict[tuple[int, int], int] = {}
-
-    def count(x: int, h: int) -> int:
-        if h == 0:
-            return 1
-        if (x, h) not in memo:
-            memo[(x, h)] = 1 + sum(2 * count(a, h - 1) for a in problem.action_set(x))
-        return memo[(x, h)]
-
-    return count(problem.x0, horizon)
+    return belief_tree_size(problem.x0, problem.action_set, 2, horizon)
 
 
 #: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
