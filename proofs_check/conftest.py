@@ -1,5 +1,5 @@
-"""Hypothesis profiles (see proofs_check/profiles.py)."""
+"""Hypothesis profiles (see mabsense/testing/profiles.py)."""
 
-from proofs_check import profiles
+from mabsense.testing import profiles
 
 profiles.load()

@@ -10,12 +10,12 @@ Properties: the chain does not need them.
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from proofs_check.strategies import momdps, monitoring_problems
-from reference.domains import Monitoring
-from reference.exact import compare
-from reference.model import MOMDP
-from reference.random_problems import VIOLATIONS
-from reference.relaxations import bounds
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.exact import compare
+from mabsense.reference.model import MOMDP
+from mabsense.reference.relaxations import bounds
+from mabsense.reference.theory.random_problems import VIOLATIONS
+from mabsense.testing.strategies import momdps, monitoring_problems
 
 problems = st.one_of(
     monitoring_problems(cells=(1, 3)).map(Monitoring.to_momdp),

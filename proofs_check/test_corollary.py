@@ -25,12 +25,11 @@ import pytest
 from hypothesis import event, given
 from hypothesis import strategies as st
 
-from proofs_check.strategies import factored_momdps, momdps
-from reference.belief import Belief, initial_belief, predict, successors
-from reference.exact import compare
-from reference.information import mutual_information
-from reference.model import MOMDP
-from reference.theory import (
+from mabsense.reference.belief import Belief, initial_belief, predict, successors
+from mabsense.reference.exact import compare
+from mabsense.reference.information import mutual_information
+from mabsense.reference.model import MOMDP
+from mabsense.reference.theory.checks import (
     arm_information,
     check_factored_prior,
     check_mi_separation,
@@ -38,6 +37,7 @@ from reference.theory import (
     check_property3,
     conditionally_independent,
 )
+from mabsense.testing.strategies import factored_momdps, momdps
 
 
 @st.composite

@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 from hypothesis import find, settings
 
-from proofs_check.strategies import monitoring_problems
-from reference.counterexamples import CLAIMS, check_instance, verify
-from reference.exact import sign
-from reference.problem_file import load_with_notes
+from mabsense.reference.exact import sign
+from mabsense.reference.problem_file import load_with_notes
+from mabsense.reference.theory.counterexamples import CLAIMS, check_instance, verify
+from mabsense.testing.strategies import monitoring_problems
 
 FOLDER = Path(__file__).parent / "counterexamples"
 STORED = sorted(FOLDER.glob("*.json"))

@@ -27,18 +27,18 @@ from fractions import Fraction
 
 from hypothesis import event, given
 
-from proofs_check.strategies import factored_momdps, momdps, monitoring_problems
-from reference.belief import Belief, initial_belief
-from reference.domains import Monitoring
-from reference.model import MOMDP
-from reference.relaxations import relaxed_belief, universal_relaxation
-from reference.theory import (
+from mabsense.reference.belief import Belief, initial_belief
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.model import MOMDP
+from mabsense.reference.relaxations import relaxed_belief, universal_relaxation
+from mabsense.reference.theory.checks import (
     Check,
     check_mab_requirements,
     check_property2,
     check_property3,
     conditionally_independent,
 )
+from mabsense.testing.strategies import factored_momdps, momdps, monitoring_problems
 
 
 def holds(checks: tuple[Check, ...]) -> tuple[bool, ...]:

@@ -17,11 +17,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from proofs_check.strategies import factored_momdps, momdps, monitoring_problems
-from reference.domains import Monitoring
-from reference.model import MOMDP
-from reference.random_problems import VIOLATIONS
-from reference.theory import (
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.model import MOMDP
+from mabsense.reference.theory.checks import (
     Check,
     check_factored_prior,
     check_property1,
@@ -29,6 +27,8 @@ from reference.theory import (
     check_property3,
     infer_related,
 )
+from mabsense.reference.theory.random_problems import VIOLATIONS
+from mabsense.testing.strategies import factored_momdps, momdps, monitoring_problems
 
 CHECKERS: dict[str, Callable[..., Check]] = {
     "property1": check_property1,

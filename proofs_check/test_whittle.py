@@ -27,20 +27,20 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from proofs_check.strategies import factored_momdps, momdps, monitoring_problems
-from reference.belief import Belief, initial_belief, successors
-from reference.domains import Monitoring
-from reference.exact import InfoNumber, compare
-from reference.model import MOMDP
-from reference.problem_file import load_with_notes
-from reference.relaxations import bounds
-from reference.whittle import (
+from mabsense.reference.belief import Belief, initial_belief, successors
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.exact import InfoNumber, compare
+from mabsense.reference.model import MOMDP
+from mabsense.reference.problem_file import load_with_notes
+from mabsense.reference.relaxations import bounds
+from mabsense.reference.whittle import (
     LagrangianRelaxation,
     NotDecomposable,
     lambda_grid,
     lambda_max,
     relaxation,
 )
+from mabsense.testing.strategies import factored_momdps, momdps, monitoring_problems
 
 FOLDER = Path(__file__).parent / "counterexamples"
 TWO_CELLS = Path(__file__).parent.parent / "tests" / "problems" / "two_cells_case1.json"

@@ -20,7 +20,7 @@ import math
 from collections.abc import Hashable, Sequence
 from fractions import Fraction
 
-from reference.model import MOMDP
+from mabsense.reference.model import MOMDP
 
 __all__ = [
     "Belief",

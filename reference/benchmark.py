@@ -18,9 +18,9 @@ from fractions import Fraction
 
 import numpy as np
 
-from reference.domains import Monitoring, grid_graph
-from reference.exact import as_fraction
-from reference.relaxations import bounds
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.exact import as_fraction
+from mabsense.reference.relaxations import bounds
 
 __all__ = ["CASES", "instance", "run"]
 

@@ -25,8 +25,8 @@ from fractions import Fraction
 
 import networkx as nx
 
-from reference.exact import as_fraction
-from reference.model import MAX_JOINT_STATES, MOMDP, ProblemError
+from mabsense.reference.exact import as_fraction
+from mabsense.reference.model import MAX_JOINT_STATES, MOMDP, ProblemError
 
 __all__ = ["MAX_KERNEL_ENTRIES", "Chain", "Monitoring", "chain_kernel", "grid_graph"]
 

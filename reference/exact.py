@@ -31,12 +31,15 @@ from functools import lru_cache
 
 import mpmath
 import sympy
+from mpmath.ctx_iv import MPIntervalContext
+from mpmath.ctx_mp import MPContext
 
 __all__ = [
     "ExactValueError",
     "InfoNumber",
     "as_fraction",
     "compare",
+    "entropy",
     "ln",
     "max_with_ties",
     "sign",
@@ -50,6 +53,13 @@ START_PRECISION = 64
 #: A sign that is still undecided at this precision is reported as an error
 #: (it cannot happen for a well-formed number; the limit guards against bugs).
 MAX_PRECISION = 1 << 16
+
+#: This module's own interval and float contexts: their precision is set here
+#: only, and a user's ``mpmath.iv.prec`` / ``mpmath.mp.prec`` are never touched
+#: (tests/test_exact.py::test_mpmath_precision_stays_local).
+IV = MPIntervalContext()
+IV.prec = START_PRECISION
+MP = MPContext()
 
 
 class ExactValueError(ValueError):
@@ -190,10 +200,10 @@ class InfoNumber:
 
     def __float__(self) -> float:
         """The nearest float (a display view; never used to decide anything)."""
-        with mpmath.mp.workprec(80):
-            total = mpmath.mpf(self._rational.numerator) / self._rational.denominator
+        with MP.workprec(80):
+            total = MP.mpf(self._rational.numerator) / self._rational.denominator
             for p, c in self._logs.items():
-                total += mpmath.mpf(c.numerator) / c.denominator * mpmath.log(p)
+                total += MP.mpf(c.numerator) / c.denominator * MP.log(p)
             return float(total)
 
     def bits(self) -> float:
@@ -301,8 +311,13 @@ class InfoNumber:
         return self._rational == o._rational and self._logs == o._logs
 
     def __hash__(self) -> int:
+        # Equal values hash equal: a rational InfoNumber equals its Fraction (and
+        # int), so it takes the Fraction's hash (tests/test_exact.py::test_hash_*).
         if self._hash is None:
-            self._hash = hash((self._rational, frozenset(self._logs.items())))
+            if self._logs:
+                self._hash = hash((self._rational, frozenset(self._logs.items())))
+            else:
+                self._hash = hash(self._rational)
         return self._hash
 
     def __lt__(self, other: object) -> bool:
@@ -325,28 +340,28 @@ class InfoNumber:
         return sign(self)
 
 
-ZERO = InfoNumber._make(Fraction(0), {}, mpmath.iv.mpf(0))
+ZERO = InfoNumber._make(Fraction(0), {}, IV.mpf(0))
 
 
 @contextmanager
 def _iv_precision(bits: int) -> Iterator[None]:
-    """Set mpmath's interval working precision for a block (iv has no workprec)."""
-    old = mpmath.iv.prec
-    mpmath.iv.prec = bits
+    """Set this module's interval precision (:data:`IV`) for a block."""
+    old = IV.prec
+    IV.prec = bits
     try:
         yield
     finally:
-        mpmath.iv.prec = old
+        IV.prec = old
 
 
 def _iv_rational(q: Fraction) -> mpmath.ctx_iv.ivmpf:
-    return mpmath.iv.mpf(q.numerator) / q.denominator
+    return IV.mpf(q.numerator) / q.denominator
 
 
 @lru_cache(maxsize=1 << 14)
 def _iv_log_prime(p: int, precision: int) -> mpmath.ctx_iv.ivmpf:
     with _iv_precision(precision):
-        return mpmath.iv.log(p)
+        return IV.log(p)
 
 
 def ln(q: object) -> InfoNumber:
@@ -360,13 +375,26 @@ def ln(q: object) -> InfoNumber:
     for p, e in _factor(q.denominator):
         logs[p] = logs.get(p, 0) - e
     with _iv_precision(START_PRECISION):
-        box = mpmath.iv.log(_iv_rational(q))
+        box = IV.log(_iv_rational(q))
     return InfoNumber._make(Fraction(0), {p: c for p, c in logs.items() if c}, box)
 
 
 def xlnx(q: Fraction) -> InfoNumber:
     """q * ln q with the convention 0 * ln 0 = 0 (entropy's summand)."""
     return ZERO if q == 0 else ln(q) * q
+
+
+def entropy(distribution: Iterable[Fraction]) -> InfoNumber:
+    """H(p) = -sum_i p_i ln p_i in nats, exactly (0 ln 0 = 0).
+
+    Raises ValueError for a negative probability.
+    """
+    total = ZERO
+    for p in distribution:
+        if p < 0:
+            raise ValueError(f"negative probability {p}")
+        total = total - xlnx(p)
+    return total
 
 
 def sign(x: InfoNumber | Rational) -> int:

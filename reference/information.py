@@ -15,30 +15,20 @@ tests/test_information.py checks that both are the same exact number.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Iterable
+from collections.abc import Hashable
 from fractions import Fraction
 
-from reference.belief import (
+from mabsense.reference.belief import (
     Belief,
     _observation_weights,
     _predicted_weights,
     predict,
     successors,
 )
-from reference.exact import ZERO, InfoNumber, xlnx
-from reference.model import MOMDP
+from mabsense.reference.exact import ZERO, InfoNumber, entropy
+from mabsense.reference.model import MOMDP
 
 __all__ = ["entropy", "mutual_information", "mutual_information_eq2", "reward"]
-
-
-def entropy(distribution: Iterable[Fraction]) -> InfoNumber:
-    """H(p) = -sum_i p_i ln p_i in nats, exactly (0 ln 0 = 0)."""
-    total = ZERO
-    for p in distribution:
-        if p < 0:
-            raise ValueError(f"negative probability {p}")
-        total = total - xlnx(p)
-    return total
 
 
 def mutual_information(problem: MOMDP, belief: Belief, action: Hashable) -> InfoNumber:

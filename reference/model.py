@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cached_property
 
-from reference.exact import ExactValueError, InfoNumber, as_fraction
+from mabsense.reference.exact import ExactValueError, InfoNumber, as_fraction, entropy
 
 __all__ = ["MAX_JOINT_STATES", "MOMDP", "Kernel", "ProblemError", "check_problem"]
 
@@ -260,8 +260,6 @@ class MOMDP:
         that sum_y' p(y') H(Z' | y', a) of eq. (2) needs one multiplication per
         distinct row rather than per y'.
         """
-        from reference.information import entropy
-
         out = {}
         for a, kernel in self.observation.items():
             groups: dict[Row, int] = {}

@@ -32,9 +32,9 @@ from collections.abc import Mapping
 from fractions import Fraction
 from pathlib import Path
 
-from reference.domains import Monitoring, grid_graph
-from reference.exact import ExactValueError, as_fraction
-from reference.model import ProblemError
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.exact import ExactValueError, as_fraction
+from mabsense.reference.model import ProblemError
 
 __all__ = ["MAX_CELLS", "ProblemFileError", "dump", "dumps", "load", "loads", "parse"]
 

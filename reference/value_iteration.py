@@ -23,10 +23,10 @@ from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from fractions import Fraction
 
-from reference.belief import Belief, initial_belief, successors
-from reference.exact import ZERO, InfoNumber, compare, max_with_ties
-from reference.information import mutual_information
-from reference.model import MOMDP
+from mabsense.reference.belief import Belief, initial_belief, successors
+from mabsense.reference.exact import ZERO, InfoNumber, compare, max_with_ties
+from mabsense.reference.information import mutual_information
+from mabsense.reference.model import MOMDP
 
 __all__ = ["Solution", "ValueIteration", "check_horizon", "solve"]
 

@@ -7,7 +7,7 @@ from fractions import Fraction as F
 
 import networkx as nx
 
-from reference.domains import Monitoring, grid_graph
+from mabsense.reference.domains import Monitoring, grid_graph
 
 __all__ = ["CASES", "case_ids"]
 

@@ -5,8 +5,7 @@ from fractions import Fraction as F
 import pytest
 from hypothesis import given, settings
 
-from proofs_check.strategies import beliefs, small_problems
-from reference.belief import (
+from mabsense.reference.belief import (
     Belief,
     ZeroProbabilityObservation,
     initial_belief,
@@ -15,8 +14,9 @@ from reference.belief import (
     successors,
     update,
 )
-from reference.domains import Monitoring, grid_graph
-from reference.model import MOMDP
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.model import MOMDP
+from mabsense.testing.strategies import beliefs, small_problems
 
 
 def one_cell(prior: F = F(1, 10), q: F = F(1, 20)) -> MOMDP:

@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from fast.cli import main
-from reference.problem_file import load
-from reference.relaxations import bounds
+from mabsense.cli import main
+from mabsense.reference.problem_file import load
+from mabsense.reference.relaxations import bounds
 
 EXAMPLE = str(Path(__file__).parent / "problems" / "two_cells_case1.json")
 KEYS = ["V_star", "V_greedy", "V_k_star", "V_u_star", "V_k_greedy", "V_u_greedy"]
@@ -75,7 +75,7 @@ def test_lagrangian_bounds(capsys: pytest.CaptureFixture) -> None:
     greedy bounds fail, and they are the reference's certified minima."""
     from fractions import Fraction
 
-    from reference.whittle import lagrangian_bound, lagrangian_minimum
+    from mabsense.reference.whittle import lagrangian_bound, lagrangian_minimum
 
     assert main(["exact", EXAMPLE, "-T", "2", "--json", "--lagrangian"]) == 0
     out = json.loads(capsys.readouterr().out)

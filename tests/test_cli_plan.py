@@ -6,12 +6,22 @@ from pathlib import Path
 import networkx as nx
 import pytest
 
-from fast.cli import main
-from reference.problem_file import load
-from reference.relaxations import bounds
+from mabsense.cli import main
+from mabsense.reference.problem_file import load
+from mabsense.reference.relaxations import bounds
 
 EXAMPLE = str(Path(__file__).parent / "problems" / "two_cells_case1.json")
-KEYS = {"action", "value", "q_values", "belief_nodes", "action_nodes", "seconds"}
+KEYS = {
+    "action",
+    "value",
+    "q_values",
+    "belief_nodes",
+    "action_nodes",
+    "seconds",
+    "warmup_seconds",
+}
+#: Wall-clock figures: the only keys two runs with one seed may differ in.
+TIMES = {"seconds", "warmup_seconds"}
 
 
 def plan_json(capsys: pytest.CaptureFixture, *argv: str) -> dict:
@@ -33,8 +43,8 @@ def test_exhaustive_json_matches_the_exact_reference(capsys: pytest.CaptureFixtu
 def test_pomcp_is_seeded(capsys: pytest.CaptureFixture) -> None:
     first = plan_json(capsys, "-T", "3", "--planner", "pomcp", "--sims", "500", "--seed", "4")
     again = plan_json(capsys, "-T", "3", "--planner", "pomcp", "--sims", "500", "--seed", "4")
-    assert {k: v for k, v in first.items() if k != "seconds"} == {
-        k: v for k, v in again.items() if k != "seconds"
+    assert {k: v for k, v in first.items() if k not in TIMES} == {
+        k: v for k, v in again.items() if k not in TIMES
     }
 
 

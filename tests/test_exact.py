@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reference.exact import (
+from mabsense.reference.exact import (
     ExactValueError,
     InfoNumber,
     as_fraction,
@@ -165,3 +165,30 @@ def test_order_is_consistent(a: InfoNumber, b: InfoNumber, c: InfoNumber) -> Non
     if compare(a, b) <= 0 and compare(b, c) <= 0:
         assert compare(a, c) <= 0
     assert_typed_equal(a * Fraction(3, 7) / Fraction(3, 7), a)
+
+
+def test_hash_of_equal_values_is_equal() -> None:
+    """Equal values hash equal (a set or dict key treats them as one)."""
+    three = InfoNumber(3)
+    assert three == 3 == Fraction(3)
+    assert hash(three) == hash(3) == hash(Fraction(3))
+    half = InfoNumber(Fraction(1, 2))
+    assert hash(half) == hash(Fraction(1, 2))
+    assert len({three, 3, Fraction(3), half, Fraction(1, 2)}) == 2
+    lg = ln(Fraction(3, 2))
+    assert hash(lg) == hash(ln(3) - ln(2))
+
+
+def test_mpmath_precision_stays_local() -> None:
+    """Certified signs use this module's own contexts: mpmath's globals are untouched,
+    and a user's setting of them does not change a result."""
+    tiny = ln(Fraction(2**200 + 1, 2**200))  # about 2^-200: 64 bits cannot separate it from 0
+    old = (mpmath.iv.prec, mpmath.mp.prec)
+    try:
+        mpmath.iv.prec, mpmath.mp.prec = 12, 12
+        assert sign(tiny) == 1
+        assert sign(-tiny) == -1
+        assert float(ln(3)) == 1.0986122886681098
+        assert (mpmath.iv.prec, mpmath.mp.prec) == (12, 12)
+    finally:
+        mpmath.iv.prec, mpmath.mp.prec = old

@@ -5,8 +5,10 @@ from pathlib import Path
 
 import pytest
 
-from fast.cli import main
-from fast.experiments import Plan, ResultStore, run_tasks, tasks
+from mabsense.cli import main
+from mabsense.fast.experiments.plan import Plan, tasks
+from mabsense.fast.experiments.runner import run_tasks
+from mabsense.fast.experiments.store import ResultStore
 
 PLAN = Plan.make(beliefs=3, horizons=(1, 2, 3), pomcp_budgets=(10, 100), seed=7)
 

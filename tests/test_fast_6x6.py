@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 from numba import njit
 
-from fast.belief import Belief, likelihoods, posterior, touch
-from fast.bounds import (
+from mabsense.fast.experiments.instances import CASES, centre_cell, paper_instance
+from mabsense.fast.model.belief import Belief, likelihoods, posterior, touch
+from mabsense.fast.model.information import fill_memo, memo_lookup
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search.bounds import (
     BOUND_PK,
     MODE_GREEDY,
     MODE_RELAXED,
@@ -18,12 +21,9 @@ from fast.bounds import (
     node_bounds,
     relaxed_greedy_value,
 )
-from fast.exhaustive import search
-from fast.information import fill_memo, memo_lookup
-from fast.instances import CASES, centre_cell, paper_instance
-from fast.planners import RTBSS, Exhaustive, plan
-from fast.problem import FactoredProblem
-from fast.whittle import search_state
+from mabsense.fast.search.exhaustive import search
+from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
+from mabsense.fast.search.whittle import search_state
 
 TIE = 1e-12
 
@@ -83,7 +83,7 @@ def plain_greedy(fp: FactoredProblem, p: list[float], h: int, cells, moving: boo
 
 
 def plain_rtbss(fp: FactoredProblem, x: int, p: list[float], h: int, bound: str) -> tuple:
-    """(L_T(b), action, action nodes, pruned nodes) of fast/rtbss.py's variant of
+    """(L_T(b), action, action nodes, pruned nodes) of fast/search/rtbss.py's variant of
     Algorithm 3.2, with lower = V^{pi_G}, in plain Python."""
     actions = fp.action_set(x)
     value = plain_greedy(fp, p, h, actions, True)
@@ -158,7 +158,7 @@ def test_bad_case_is_refused() -> None:
 
 
 def test_table_one_counts() -> None:
-    """The action- and belief-node means of the fast/exhaustive.py docstring."""
+    """The action- and belief-node means of the fast/search/exhaustive.py docstring."""
     fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(0), "1"))
     expected = {3: (3.9e2, 7.8e2), 4: (3.5e3, 7.0e3), 5: (3.2e4, 6.4e4), 6: (2.9e5, 5.8e5)}
     for horizon, (actions, beliefs) in expected.items():
@@ -233,7 +233,7 @@ def test_exact_ties_take_the_scan_on_the_grid() -> None:
 
 
 def test_rtbss_pk_below_the_root_on_the_grid() -> None:
-    """At T = 4 the h = 3 nodes (fast/bounds.py: _two_step_relaxed, _greedy_three)
+    """At T = 4 the h = 3 nodes (fast/search/bounds.py: _two_step_relaxed, _greedy_three)
     sit below the root, with cells touched on the search path."""
     fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(5), "1"))
     rng = np.random.default_rng(16)
@@ -274,7 +274,7 @@ def _tree_bounds(b, x: int, d: int, row: np.ndarray, upper: np.ndarray) -> float
 
 @njit
 def _row_at(b, x: int, d: int, row: np.ndarray) -> int:
-    """s and R of A(x) at depth d into row[0], row[1] (as fast/rtbss.py does); |A(x)|."""
+    """s and R of A(x) at depth d into row[0], row[1] (as fast/search/rtbss.py does); |A(x)|."""
     for j in range(b.n_actions[x]):
         a = b.actions[x, j]
         s, r, found = memo_lookup(b, a, d)
@@ -286,14 +286,14 @@ def _row_at(b, x: int, d: int, row: np.ndarray) -> int:
 
 @njit
 def _touch_seen(b, a: int) -> None:
-    """Sense cell a at the root and see z = 1: the child at depth 1 (fast/rtbss.py)."""
+    """Sense cell a at the root and see z = 1: the child at depth 1 (fast/search/rtbss.py)."""
     s = memo_lookup(b, a, 0)[0]
     touch(b, a, posterior(b, s, 1, likelihoods(b, s)[1]), 1)
 
 
 @pytest.mark.parametrize("tied", [False, True])
 def test_three_step_relaxed_equals_the_tree_on_the_grid(tied: bool) -> None:
-    """node_bounds' stationary shortcuts for BOUND_PK (fast/bounds.py: _step_rewards,
+    """node_bounds' stationary shortcuts for BOUND_PK (fast/search/bounds.py: _step_rewards,
     _two_step_relaxed, _three_step_relaxed, _deep_relaxed, _greedy_three, with the
     memo of _fresh_reward cold and warm) give evaluate_trees' U and L bit for bit,
     at the root and one step below it (a cell touched on the search path), h = 2..6;

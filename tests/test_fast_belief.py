@@ -8,13 +8,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fast import belief as fb
-from fast.information import mutual_information
-from fast.problem import FactoredProblem
-from proofs_check.strategies import monitoring_problems
-from reference import belief as rb
-from reference.domains import Monitoring, grid_graph
-from reference.information import mutual_information as exact_mi
+from mabsense.fast.model import belief as fb
+from mabsense.fast.model.information import mutual_information
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.reference import belief as rb
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.information import mutual_information as exact_mi
+from mabsense.testing.strategies import monitoring_problems
 
 
 def h(p: float) -> float:

@@ -8,17 +8,22 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fast import exhaustive, rtbss
-from fast.belief import Belief, initial_belief
-from fast.bounds import greedy_action, greedy_value, relaxed_greedy_value
-from fast.instances import paper_instance
-from fast.planners import POMCP, RTBSS, Decision, Exhaustive, plan
-from fast.problem import FactoredProblem
-from proofs_check.strategies import monitoring_problems
-from reference.domains import Monitoring, grid_graph
-from reference.problem_file import load
-from reference.random_problems import NumpySource, random_monitoring
-from reference.relaxations import Bounds, bounds
+from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.model.belief import Belief, initial_belief
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search import exhaustive, rtbss
+from mabsense.fast.search.bounds import (
+    bound_code,
+    greedy_action,
+    greedy_value,
+    relaxed_greedy_value,
+)
+from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, plan
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.problem_file import load
+from mabsense.reference.relaxations import Bounds, bounds
+from mabsense.reference.theory.random_problems import NumpySource, random_monitoring
+from mabsense.testing.strategies import monitoring_problems
 from tests.cases import CASES, case_ids
 
 PROBLEMS = Path(__file__).parent / "problems"
@@ -51,19 +56,30 @@ def check_against_reference(spec: Monitoring, horizon: int) -> None:
     )
     for bound in ("pu", "pk"):
         check_rtbss_is_a_policy_value(plan(RTBSS(bound), fp, b, horizon), ref)
-    for bound in ("whittle", "whittle-k"):  # valid bounds: RTBSS is exact (fast/whittle.py)
+    for bound in ("whittle", "whittle-k"):  # valid bounds: RTBSS is exact (fast/search/whittle.py)
         valid = plan(RTBSS(bound), fp, b, horizon)
         assert valid.value == pytest.approx(v_star, abs=TOL)
         assert valid.action in ref.optimal_actions
 
 
 def check_rtbss_is_a_policy_value(decision: Decision, ref: Bounds) -> None:
-    """What is true of RTBSS with the (not always valid) greedy bounds:
-    V^{pi_G} <= value = the Q it computed for its action <= Q*(b, action) <= V*."""
+    """What is true of RTBSS with the (not always valid) greedy bounds, each side
+    computed by the exact reference: V^{pi_G} <= value <= Q*(b, action) <= V*."""
     q_star = float(ref.q_values[decision.action])
-    assert decision.value == pytest.approx(decision.q_values[decision.action], abs=TOL)
     assert float(ref.V_greedy) - TOL <= decision.value <= q_star + TOL
     assert q_star <= float(ref.V_star) + TOL
+
+
+def test_rtbss_refuses_bounds_that_are_not_numbers() -> None:
+    """A NaN bound would cut arbitrarily; RTBSS raises instead of answering."""
+    fp = FactoredProblem.from_monitoring(CASES["2x2-case1"])
+    belief = fp.initial_belief()
+    corrupted = np.array(belief.p)
+    corrupted[1] = np.nan
+    object.__setattr__(belief, "p", corrupted)  # past validation, as a buggy caller might
+    for name in ("pu", "pk", "whittle", "whittle-k"):
+        with pytest.raises(FloatingPointError, match="NaN or infinite"):
+            rtbss.search(fp, belief, 3, bound_code(name), True)
 
 
 @settings(max_examples=100, deadline=None)
@@ -126,7 +142,8 @@ PLANNERS = {
     "rtbss-whittle-k-nolower": RTBSS("whittle-k", lower="none"),
     "pomcp": POMCP(2000),
 }
-#: Planners that are exact: the full tree, or RTBSS with a valid upper bound (fast/whittle.py).
+#: Planners that are exact: the full tree, or RTBSS with a valid upper bound
+#: (fast/search/whittle.py).
 EXACT = ("exhaustive", "rtbss-none", "rtbss-whittle", "rtbss-whittle-k", "rtbss-whittle-k-nolower")
 
 
@@ -138,10 +155,11 @@ def test_every_planner_on_every_case(name: str, planner: str) -> None:
     fp = FactoredProblem.from_monitoring(spec)
     d = plan(PLANNERS[planner], fp, None, 2, rng=np.random.default_rng(0))
     assert d.action in spec.actions(spec.x0)
-    assert d.value == pytest.approx(d.q_values[d.action], abs=TOL)
     assert d.seconds >= 0 and d.belief_nodes >= 1
-    if planner != "pomcp":
-        assert d.value <= float(ref.q_values[d.action]) + TOL
+    if planner != "pomcp":  # a tree search's value is one of a policy it can follow
+        assert float(ref.V_greedy) - TOL <= d.value <= float(ref.q_values[d.action]) + TOL
+    else:  # a mean of returns, each within [0, ln 2 (1 + gamma)] at T = 2
+        assert 0.0 <= d.value <= np.log(2) * (1 + float(spec.gamma)) + TOL
     if planner in EXACT:
         assert d.value == pytest.approx(float(ref.V_star), abs=TOL)
         assert d.action in ref.optimal_actions
@@ -186,7 +204,7 @@ def test_bad_input_is_refused_with_a_clear_message(call, match: str) -> None:
 
 def test_recursive_kernels_have_one_signature() -> None:
     """numba's cache segfaults on recursive functions compiled for two signatures
-    (issue #6713), e.g. when called with a literal; fast/exhaustive.py run_search."""
+    (issue #6713), e.g. when called with a literal; fast/search/exhaustive.py run_search."""
     fp = FactoredProblem.from_file(PROBLEMS / "two_cells_case1.json")
     for planner in (Exhaustive(), RTBSS("pk"), RTBSS("none", lower="none"), RTBSS("whittle-k")):
         plan(planner, fp, None, 3, tree=True)

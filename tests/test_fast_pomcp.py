@@ -4,13 +4,13 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from fast import pomcp
-from fast.belief import initial_belief
-from fast.instances import paper_instance
-from fast.planners import POMCP, plan
-from fast.problem import FactoredProblem
-from reference.random_problems import NumpySource, random_monitoring
-from reference.relaxations import bounds
+from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.model.belief import initial_belief
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search import pomcp
+from mabsense.fast.search.planners import POMCP, plan
+from mabsense.reference.relaxations import bounds
+from mabsense.reference.theory.random_problems import NumpySource, random_monitoring
 
 INSTANCES = 48
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fast.problem import FactoredProblem, NotFactoredError
-from reference.domains import Monitoring, grid_graph
-from reference.model import MOMDP
-from reference.problem_file import load
-from reference.relaxations import relaxed_actions, universal_relaxation
+from mabsense.fast.model.problem import FactoredProblem, NotFactoredError
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.model import MOMDP
+from mabsense.reference.problem_file import load
+from mabsense.reference.relaxations import relaxed_actions, universal_relaxation
 from tests.cases import CASES, case_ids
 
 PROBLEMS = Path(__file__).parent / "problems"

@@ -6,10 +6,15 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from fast.instances import paper_instance
-from fast.planners import POMCP, RTBSS, Exhaustive, plan
-from fast.problem import FactoredProblem
-from fast.tree import effective_branching_factor, nodes_per_depth, pruned_fraction, write_graphml
+from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive, plan
+from mabsense.fast.search.tree import (
+    effective_branching_factor,
+    nodes_per_depth,
+    pruned_fraction,
+    write_graphml,
+)
 
 PROBLEMS = Path(__file__).parent / "problems"
 

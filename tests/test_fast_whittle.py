@@ -6,7 +6,7 @@
 * ``test_search_bounds_equal_the_exact_ones`` (and ``_at_five_steps``,
   ``test_closed_forms_with_tied_rewards``, ``test_one_cache_slot``): every U(b, a) RTBSS
   records in its tree equals R(b, a) + gamma sum_z p(z | b, a) grid_value(tau(b, a, z))
-  (so the lazy caches, the path corrections and the closed forms of fast/whittle.py
+  (so the lazy caches, the path corrections and the closed forms of fast/search/whittle.py
   hold at every depth, also when every cache entry is evicted at once).
 * ``test_rtbss_whittle_is_optimal``, ``test_counterexamples``: RTBSS with either bound
   returns V* and an exactly optimal action, including where the paper's greedy bounds fail.
@@ -28,17 +28,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import fast.whittle
-from fast.belief import Belief, update
-from fast.instances import paper_instance
-from fast.planners import RTBSS, Exhaustive, plan
-from fast.problem import FactoredProblem
-from fast.whittle import LAMBDAS, whittle_bound, whittle_curve, whittle_point
-from proofs_check.strategies import monitoring_problems
-from reference.domains import Monitoring, grid_graph
-from reference.problem_file import load, load_with_notes
-from reference.value_iteration import solve
-from reference.whittle import arms_from_monitoring, lambda_grid, relaxation
+import mabsense.fast.search.whittle as fast_whittle
+from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.model.belief import Belief, update
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
+from mabsense.fast.search.whittle import LAMBDAS, whittle_bound, whittle_curve, whittle_point
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.problem_file import load, load_with_notes
+from mabsense.reference.value_iteration import solve
+from mabsense.reference.whittle import arms_from_monitoring, lambda_grid, relaxation
+from mabsense.testing.strategies import monitoring_problems
 from tests.cases import CASES
 
 TOL = 1e-9
@@ -129,7 +129,7 @@ def test_bound_equals_the_exact_grid_minimum(spec: Monitoring, horizon: int, dat
 
 
 def test_the_fast_child_is_the_exact_child() -> None:
-    """The float update of fast/belief.py against exact_child (used by every test here)."""
+    """The float update of fast/model/belief.py against exact_child (used by every test here)."""
     spec = load(TWO_CELLS)
     fp = FactoredProblem.from_monitoring(spec)
     for z in (0, 1):
@@ -204,7 +204,7 @@ def test_closed_forms_with_tied_rewards(prior: F, bound: str) -> None:
 def test_one_cache_slot(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """With one cache entry per (cell, depth) and (x, t), every lambda evicts the last:
     the values must not change (the lazy caches re-fill what was evicted)."""
-    monkeypatch.setattr(fast.whittle, "CACHE_SLOTS", 1)
+    monkeypatch.setattr(fast_whittle, "CACHE_SLOTS", 1)
     for bound in VARIANTS:
         check_search_bounds(CASES[name], 4, bound)
     check_bound(CASES[name], 3, [100, 700])

@@ -4,12 +4,12 @@ from fractions import Fraction as F
 
 from hypothesis import given, settings
 
-from proofs_check.strategies import beliefs, small_problems
-from reference.belief import Belief, initial_belief
-from reference.domains import Monitoring, grid_graph
-from reference.exact import InfoNumber, ln, sign, xlnx
-from reference.information import entropy, mutual_information, mutual_information_eq2
-from reference.model import MOMDP
+from mabsense.reference.belief import Belief, initial_belief
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.exact import InfoNumber, ln, sign, xlnx
+from mabsense.reference.information import entropy, mutual_information, mutual_information_eq2
+from mabsense.reference.model import MOMDP
+from mabsense.testing.strategies import beliefs, small_problems
 
 
 def test_entropy_by_hand() -> None:

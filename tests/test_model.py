@@ -4,7 +4,7 @@ from fractions import Fraction
 
 import pytest
 
-from reference.model import MOMDP, ProblemError, check_problem
+from mabsense.reference.model import MOMDP, ProblemError, check_problem
 
 HALF = Fraction(1, 2)
 

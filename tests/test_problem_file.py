@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from proofs_check.strategies import monitoring_problems
-from reference.domains import Monitoring
-from reference.problem_file import ProblemFileError, dumps, load, loads, loads_with_notes
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.problem_file import ProblemFileError, dumps, load, loads, loads_with_notes
+from mabsense.testing.strategies import monitoring_problems
 
 EXAMPLE = Path(__file__).parent / "problems" / "two_cells_case1.json"
 VALID = json.loads(EXAMPLE.read_text())

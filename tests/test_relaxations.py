@@ -4,11 +4,11 @@ import itertools
 from fractions import Fraction as F
 from pathlib import Path
 
-from reference.belief import initial_belief
-from reference.domains import Monitoring, grid_graph
-from reference.exact import compare
-from reference.problem_file import load
-from reference.relaxations import (
+from mabsense.reference.belief import initial_belief
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.exact import compare
+from mabsense.reference.problem_file import load
+from mabsense.reference.relaxations import (
     RELAXED_STATE,
     bounds,
     k_step_relaxation,
@@ -17,7 +17,7 @@ from reference.relaxations import (
     relaxed_belief,
     universal_relaxation,
 )
-from reference.value_iteration import ValueIteration
+from mabsense.reference.value_iteration import ValueIteration
 
 PROBLEMS = Path(__file__).parent / "problems"
 

@@ -14,12 +14,12 @@ from fractions import Fraction as F
 
 import pytest
 
-from reference.belief import Belief, initial_belief, successors
-from reference.domains import Monitoring, grid_graph
-from reference.exact import ZERO, ln
-from reference.information import mutual_information
-from reference.model import MOMDP
-from reference.theory import (
+from mabsense.reference.belief import Belief, initial_belief, successors
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.exact import ZERO, ln
+from mabsense.reference.information import mutual_information
+from mabsense.reference.model import MOMDP
+from mabsense.reference.theory.checks import (
     Check,
     arm_information,
     blocks,

@@ -5,13 +5,13 @@ from fractions import Fraction as F
 import pytest
 from hypothesis import given, settings
 
-from proofs_check.strategies import small_problems
-from reference.belief import Belief, initial_belief, successors
-from reference.domains import Monitoring, grid_graph
-from reference.exact import ZERO, InfoNumber, compare
-from reference.information import mutual_information
-from reference.model import MOMDP
-from reference.value_iteration import ValueIteration, check_horizon, solve
+from mabsense.reference.belief import Belief, initial_belief, successors
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.exact import ZERO, InfoNumber, compare
+from mabsense.reference.information import mutual_information
+from mabsense.reference.model import MOMDP
+from mabsense.reference.value_iteration import ValueIteration, check_horizon, solve
+from mabsense.testing.strategies import small_problems
 
 
 def plain_value(problem: MOMDP, b: Belief, h: int) -> InfoNumber:

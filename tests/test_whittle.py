@@ -8,13 +8,13 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from reference.belief import Belief
-from reference.domains import Monitoring
-from reference.exact import ExactValueError, InfoNumber, compare, ln
-from reference.model import MOMDP
-from reference.random_problems import NumpySource, random_momdp
-from reference.relaxations import bounds
-from reference.whittle import (
+from mabsense.reference.belief import Belief
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.exact import ExactValueError, InfoNumber, compare, ln
+from mabsense.reference.model import MOMDP
+from mabsense.reference.relaxations import bounds
+from mabsense.reference.theory.random_problems import NumpySource, random_momdp
+from mabsense.reference.whittle import (
     GRID_POINTS,
     Arm,
     ArmSolution,

@@ -1,6 +1,6 @@
 """RTBSS: branch-and-bound search of eq. (3) (Ross et al. 2008, Algorithm 3.2).
 
-Assumptions: factored beliefs (fast/problem.py); U and L from fast/bounds.py;
+Assumptions: factored beliefs (fast/model/problem.py); U and L from fast/search/bounds.py;
 full-depth search (the tree is always expanded to depth T, as in the paper).
 
 Ross et al.'s Expand(b, d): if d = 0 return L(b); sort A by U(b, a) decreasing;
@@ -18,10 +18,10 @@ remaining decisions at b:
   with Q* <= U(b, a) <= L; hence V*(b) <= L = V^{pi_G}_h(b) <= V*(b), and the greedy
   action is optimal.  With ``lower=False``, L_T(b) starts at -inf.
 * U enters in the sort and the cut: U(b, a) = R(b, a) + gamma sum_z p(z | b, a)
-  U_{h-1}(tau(b, a, z)) with U_0 = 0 and U_h from the bound code (fast/bounds.py:
+  U_{h-1}(tau(b, a, z)) with U_0 = 0 and U_h from the bound code (fast/search/bounds.py:
   none = +inf, pu = V_u^{pi_G}_h, pk = V_k^{pi_G}_h with k = h - 1 from the child's
   own cell, whittle / whittle-k = the grid minimum of the Lagrangian bound, plain
-  or k-step from the child's own cell, fast/whittle.py).  With a Whittle code the
+  or k-step from the child's own cell, fast/search/whittle.py).  With a Whittle code the
   search moves each touched cell's arm-tree node along with its lazy belief
   (``sense_cell``/``restore_cell`` next to ``touch``/``untouch``).  Actions are
   sorted by U decreasing, ties by index (a stable sort), and expanded while
@@ -30,12 +30,12 @@ remaining decisions at b:
   with ``lower`` every last-step action is cut (L_T(b) = max_a R(b, a) already)
   and V_1 is exact.
 * An expanded action replaces the incumbent only if it is larger by more than
-  TIE_TOLERANCE (exact ties stay with the earlier action, fast/information.py).
+  TIE_TOLERANCE (exact ties stay with the earlier action, fast/model/information.py).
 
 What is checked.  tests/test_fast_planners.py::test_fast_values_equal_the_exact_values:
 with ``bound="none"`` the value is V* and the counts are those of exhaustive
 search; with ``pu``/``pk`` the greedy bounds are not valid in general
-(fast/bounds.py), so it asserts only V^{pi_G} <= value = the Q the search computed
+(fast/search/bounds.py), so it asserts only V^{pi_G} <= value = the Q the search computed
 for the returned action <= Q*(b, action) <= V* (every value RTBSS returns is the
 value of a policy it can follow); with ``whittle``/``whittle-k`` (valid bounds) the
 value is V* and the action is exactly optimal, there and in
@@ -45,7 +45,7 @@ recorded U(b, a) against the exact bound).  tests/test_fast_6x6.py::
 test_rtbss_equals_a_plain_rtbss_on_the_grid replays this docstring in plain Python
 on the 6 x 6 grid: same value, action, expanded and pruned counts.
 
-Counts follow fast/exhaustive.py: an action node is a (b, a) that was expanded
+Counts follow fast/search/exhaustive.py: an action node is a (b, a) that was expanded
 (Q evaluated); a pruned action is counted separately (``pruned_nodes``); the
 belief nodes are the root and the children of expanded action nodes.
 """
@@ -57,24 +57,32 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from fast.belief import LazyBelief, likelihoods, posterior, touch, untouch
-from fast.bounds import BOUND_WHITTLE, WHITTLE_VARIANTS, greedy_index, node_bounds
-from fast.exhaustive import SearchResult, run_search
-from fast.information import TIE_TOLERANCE, fill_memo, memo_lookup
-from fast.tree import (
+from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch, untouch
+from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup
+from mabsense.fast.search.bounds import (
+    BOUND_CODES,
+    BOUND_NONE,
+    BOUND_WHITTLE,
+    WHITTLE_VARIANTS,
+    greedy_index,
+    node_bounds,
+)
+from mabsense.fast.search.exhaustive import SearchResult, run_search
+from mabsense.fast.search.tree import (
     ACTION,
     ACTION_NODES,
+    BAD_BOUNDS,
     BELIEF,
     BELIEF_NODES,
     PRUNED_NODES,
     Trace,
     add_node,
 )
-from fast.whittle import WhittleState, restore_cell, search_state, sense_cell
+from mabsense.fast.search.whittle import WhittleState, restore_cell, search_state, sense_cell
 
 if TYPE_CHECKING:
-    from fast.belief import Belief
-    from fast.problem import FactoredProblem
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = ["search"]
 
@@ -91,6 +99,22 @@ def _sort_by_bound(u: np.ndarray, order: np.ndarray, n: int) -> None:
             order[i] = order[i - 1]
             i -= 1
         order[i] = k
+
+
+@njit(cache=True, inline="always")
+def _count_bad_bounds(tr: Trace, d: int, n: int, code: int, lower: bool, value: float) -> None:
+    """Count bounds that are not numbers: a cut on NaN (or on a spurious inf) is arbitrary.
+
+    U(b, a) must be a real number, or +inf for BOUND_NONE; L(b) a real number, or
+    -inf without ``lower``.  Checked by tests/test_fast_planners.py::
+    test_rtbss_refuses_bounds_that_are_not_numbers.
+    """
+    for j in range(n):
+        u = tr.rows[d, U_ROW, j]
+        if np.isnan(u) or u == -np.inf or (u == np.inf and code != BOUND_NONE):
+            tr.counts[BAD_BOUNDS] += 1
+    if np.isnan(value) or value == np.inf or (lower and value == -np.inf):
+        tr.counts[BAD_BOUNDS] += 1
 
 
 @njit(cache=True)
@@ -114,7 +138,7 @@ def _expand(
 
     Leaves s, R, U and the searched Q (NaN if not expanded) of each action in
     tr.rows[d], L(b) in tr.rows[d, 4, 0] and the chosen index in tr.best[d].
-    Fields are read where they are used (fast/belief.py, performance notes).
+    Fields are read where they are used (fast/model/belief.py, performance notes).
     With a Whittle bound, ``ws`` follows every touch (``sense_cell``).
     """
     h, n = b.horizon - d, b.n_actions[x]
@@ -125,6 +149,7 @@ def _expand(
             s, r = fill_memo(b, a, d)
         tr.rows[d, S_ROW, j], tr.rows[d, R_ROW, j], tr.rows[d, Q_ROW, j] = s, r, np.nan
     value = node_bounds(code, lower, b, ws, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
+    _count_bad_bounds(tr, d, n, code, lower, value)
     arg = greedy_index(tr.rows[d, R_ROW], n) if lower else -1
     tr.rows[d, L_ROW, 0] = value
     _sort_by_bound(tr.rows[d, U_ROW], tr.order[d], n)
@@ -193,6 +218,12 @@ def search(
         return _expand(b, t, belief.x, 0, code, lower, ws, me)
 
     value, tr, rec, seconds = run_search(problem, belief, horizon, record, kernel)
+    if tr.counts[BAD_BOUNDS]:
+        name = next(k for k, v in BOUND_CODES.items() if v == code)
+        raise FloatingPointError(
+            f"RTBSS: {int(tr.counts[BAD_BOUNDS])} bounds were NaN or infinite (bound={name!r}, "
+            f"belief {belief!r}); a decision cut on them would be arbitrary"
+        )
     actions = problem.action_set(belief.x)
     rows, counts = tr.rows[0], tr.counts
     chosen = actions[int(tr.best[0])]

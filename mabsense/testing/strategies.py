@@ -12,10 +12,10 @@ from fractions import Fraction
 
 from hypothesis import strategies as st
 
-from reference.belief import Belief
-from reference.domains import Monitoring
-from reference.model import MOMDP
-from reference.random_problems import (
+from mabsense.reference.belief import Belief
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.model import MOMDP
+from mabsense.reference.theory.random_problems import (
     HypothesisSource,
     distribution,
     random_momdp,

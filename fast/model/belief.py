@@ -1,7 +1,7 @@
 """Factored beliefs b = (x, p) with p_i = P(Y_i = 1), and the Bayes filter of eq. (1).
 
 The same names as reference/belief.py, on per-cell marginals (exact by the
-Corollary, eqs. 9-10; see fast/problem.py):
+Corollary, eqs. 9-10; see fast/model/problem.py):
 
     predict:  p(y'_i = 1 | a, b) = (1 - p_i) K01 + p_i K11,  K = w_a for i = a, r_i else;
     observation_probabilities: p(z' = 1 | a, b) = s (1 - q_plus) + (1 - s) q_minus,
@@ -32,8 +32,8 @@ from numba import njit, types
 from numba.experimental import structref
 
 if TYPE_CHECKING:
-    from fast.problem import FactoredProblem
-    from reference.belief import Belief as ExactBelief
+    from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.reference.belief import Belief as ExactBelief
 
 __all__ = [
     "LAZY_FIELDS",
@@ -170,12 +170,12 @@ def update(problem: FactoredProblem, belief: Belief, action: int, z: int) -> Bel
 # pair) and read its fields where they are used (``b.p[a]``), which costs
 # nothing; small helpers are ``inline="always"`` and contain no calls (a helper
 # with a call inside, even on a rare branch, keeps its pair).  The memo lookup
-# of fast/information.py is split into a call-free lookup and a fill called
+# of fast/model/information.py is split into a call-free lookup and a fill called
 # only on a miss.  Kernels are cached (``cache=True``); numba invalidates a
 # cached function when its own file changes, not when a file it calls into
 # does, so after editing a kernel module delete fast/__pycache__/*.nbi and *.nbc.
 
-#: Fields of a LazyBelief: the SearchModel's (fast/problem.py), then the state.
+#: Fields of a LazyBelief: the SearchModel's (fast/model/problem.py), then the state.
 LAZY_FIELDS = (
     "horizon",
     "actions",
@@ -229,12 +229,12 @@ class LazyBelief(structref.StructRefProxy):
     version; ``memo_s/memo_r[i, c]`` the same for a later version, valid while
     ``memo_v[i, c] == version[i]``, in column c = d * memo_depth (``memo_depth`` =
     0 for a stationary problem, where the reward of a cell does not depend on its
-    age; ``memo_lookup`` and ``fill_memo`` in fast/information.py).  ``order[d]``
+    age; ``memo_lookup`` and ``fill_memo`` in fast/model/information.py).  ``order[d]``
     lists the cells by decreasing ``root_r[:, d]``, ties by index (the relaxed
-    greedy choice, fast/bounds.py).  ``path[:meta[0]]`` are the cells touched on
+    greedy choice, fast/search/bounds.py).  ``path[:meta[0]]`` are the cells touched on
     the current path and ``meta[1]`` is the next version id.  ``stack_i``,
     ``stack_f``, ``tasks``, ``task_value`` and ``task_out`` are the work arrays
-    of the greedy-tree kernel (``evaluate_trees`` in fast/bounds.py).  Built by
+    of the greedy-tree kernel (``evaluate_trees`` in fast/search/bounds.py).  Built by
     ``fast.information.root_belief``.
     """
 

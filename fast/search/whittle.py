@@ -1,6 +1,6 @@
 """The Lagrangian (Whittle) upper bound of reference/whittle.py on factored float beliefs.
 
-Assumptions: a monitoring problem (fast/problem.py) with |Z| = 2; the lambda grid
+Assumptions: a monitoring problem (fast/model/problem.py) with |Z| = 2; the lambda grid
 of the reference (:data:`LAMBDAS`, the float view of ``reference.whittle.lambda_grid(2)``;
 every point j * 3/4096 is a float exactly).
 
@@ -32,7 +32,7 @@ so the grid minimum is one.  B is convex (note (v)), so its grid minimum sits at
 the first grid point with a positive subgradient or just before it
 (:func:`_minimum` gallops from a warm start to that sign change and narrows the
 bracket; it returns min(B(j - 1), B(j)) as the reference's bisection does).  In RTBSS
-(fast/rtbss.py, fast/bounds.py) U enters as
+(fast/search/rtbss.py, fast/search/bounds.py) U enters as
 
     U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),
 
@@ -44,7 +44,7 @@ depth-first preorder so that a node's subtree is the contiguous index range
 [n, end[n]); in the k variant cell c is sensable only from depth
 max(d(x_0, c) - 1, 0) on, when the agent could first sense it.  Every belief of
 cell c that a search meets is a node of its tree (the lazy state (p, t) of
-fast/belief.py; RTBSS tracks it in ``node[c]``, :func:`sense_cell`), and W_c at
+fast/model/belief.py; RTBSS tracks it in ``node[c]``, :func:`sense_cell`), and W_c at
 depth D' (sensing allowed from D' on) is the value of the node reached from it by
 rests.  One backward pass over a subtree at lambda_j gives W and N at every node
 in it (:func:`_subtree_pass`); nodes with one or two steps left are evaluated in
@@ -65,7 +65,7 @@ from the last minimiser found in the same cell with t left (the sibling's for
 z = 1), else from :func:`_guess`.  At t = 1 both variants have a closed form:
 B_1(lambda) = lambda + sum_c max(R_c - lambda, 0) is convex with minimum R_max on
 [R_2, R_max], so the grid minimum is at floor(R_max / step) or the next point
-(:func:`one_step_bound`, used by fast/bounds.py at h = 2, and
+(:func:`one_step_bound`, used by fast/search/bounds.py at h = 2, and
 :func:`_closed_form_plain1`).
 
 Tests: tests/test_fast_whittle.py (``test_bound_equals_the_exact_grid_minimum``,
@@ -85,14 +85,20 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
-from fast.belief import LazyBelief, _likelihoods, _posterior, check_belief, predicted_sensed
-from fast.information import TIE_TOLERANCE, sensing_information
-from reference.value_iteration import check_horizon
-from reference.whittle import GRID_POINTS, lambda_grid
+from mabsense.fast.model.belief import (
+    LazyBelief,
+    _likelihoods,
+    _posterior,
+    check_belief,
+    predicted_sensed,
+)
+from mabsense.fast.model.information import TIE_TOLERANCE, sensing_information
+from mabsense.reference.value_iteration import check_horizon
+from mabsense.reference.whittle import GRID_POINTS, lambda_grid
 
 if TYPE_CHECKING:
-    from fast.belief import Belief
-    from fast.problem import FactoredProblem
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = [
     "LAMBDAS",
@@ -188,7 +194,7 @@ class WhittleState(structref.StructRefProxy):
     Model: ``horizon`` T, ``k_variant``, ``gamma``, ``lam`` (the grid),
     ``total[t]`` = sum_{k<t} gamma^k, ``gpow[e]`` = gamma^e, ``dist[x, c]`` the graph
     distance (T + 1 beyond T), the noise, chains, rest powers and action and reach
-    tables of the SearchModel (fast/problem.py).
+    tables of the SearchModel (fast/model/problem.py).
 
     Arm trees (one per cell, node ids in preorder; module docstring): ``depth``,
     ``sensable``, ``reward`` R and ``eta`` p(z) of sensing at the node, ``child``
@@ -203,7 +209,7 @@ class WhittleState(structref.StructRefProxy):
     the node).  ``scratch_*`` hold a subtree pass, ``stack_*`` the tree builder's
     stack (and :func:`_guess`'s list), ``touched``/``touched_g`` the changed cells
     of the belief being bounded and gamma^{e_c}, ``last_j[x, z, t]`` the warm
-    starts, ``step_r`` the one-step rewards at a node's children (fast/bounds.py),
+    starts, ``step_r`` the one-step rewards at a node's children (fast/search/bounds.py),
     ``meta`` the M_* slots.  Built by :func:`search_state`; a state for another
     bound (variant None) has empty trees and caches and only ``step_r``.
     """
@@ -219,7 +225,7 @@ structref.define_proxy(WhittleState, WhittleStateType, list(WHITTLE_FIELDS))
 def _grow(ws: WhittleState, c: int, p: float, first: int, start: int) -> int:
     """Append cell c's arm tree from P(Y_c = 1) = p at depth 0; returns the next free id.
 
-    A node at depth D holds the lazy state (p0, t0) of fast/belief.py, so its
+    A node at depth D holds the lazy state (p0, t0) of fast/model/belief.py, so its
     s, R and p(z) are bit for bit those a search computes for the same belief
     (``predicted_sensed`` with the (D - t0)-step rest table).  Children: the rest
     child (same (p0, t0)) while D + 1 < T, and, when sensable (D >= ``first``), the
@@ -336,7 +342,7 @@ def _twig_value(lam: float, gamma: float, tail: np.ndarray, n: int) -> tuple[flo
     """(W, N) of node n with two steps left from its row of ``tail`` (R, p(z=0), p(z=1),
     the z children's and the rest child's R); the arithmetic of :func:`_subtree_pass`.
 
-    Branch-free, so reading ``tail`` costs no reference count (fast/belief.py notes).
+    Branch-free, so reading ``tail`` costs no reference count (fast/model/belief.py notes).
     """
     r, e0, e1 = tail[n, 0], tail[n, 1], tail[n, 2]
     w0, n0 = _leaf_value(lam, tail[n, 3])
@@ -676,7 +682,7 @@ def whittle_row(ws: WhittleState, b: LazyBelief, x: int, d: int, row: np.ndarray
     """row[2, j] = U(b, a_j) = R(b, a_j) + gamma sum_z p(z | b, a_j) U_{h-1}(tau(b, a_j, z)).
 
     b is in cell x at depth d with h = T - d >= 2 decisions left; row[0], row[1]
-    hold s and R of the actions A(x) (fast/bounds.py ``node_bounds``, which handles
+    hold s and R of the actions A(x) (fast/search/bounds.py ``node_bounds``, which handles
     the k variant at h = 2 with :func:`one_step_bound`).
     """
     for j in range(ws.n_actions[x]):
@@ -695,7 +701,7 @@ def whittle_row(ws: WhittleState, b: LazyBelief, x: int, d: int, row: np.ndarray
 @njit(cache=True)
 def one_step_bound(ws: WhittleState, j: int, z: int, n: int) -> float:
     """U_1 of the k variant at tau(b, a_j, z), from its rewards R_i = ``step_r[j, z, :n]``
-    of sensing the cells of A(a_j) (fast/bounds.py).
+    of sensing the cells of A(a_j) (fast/search/bounds.py).
 
     B_1(lambda) = lambda + sum_i max(R_i - lambda, 0) (e_c = 0 exactly on
     A(a) = F^1({a})) is convex with minimum R_max on [R_2, R_max], so its grid
@@ -840,7 +846,7 @@ def search_state(
 
     Reuses the problem's state for (horizon, variant, CACHE_SLOTS) and rebuilds its
     arm trees.  ``variant`` None: the state of searches with another bound (only its
-    two-step scratch ``step_r`` is used, by fast/bounds.py).
+    two-step scratch ``step_r`` is used, by fast/search/bounds.py).
     """
     if variant is not None and variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {VARIANTS}, got {variant!r}")

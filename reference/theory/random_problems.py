@@ -1,7 +1,7 @@
 """Random small problems: monitoring instances and general factored MOMDPs.
 
 Every generator draws its choices from a :class:`Source`, so the same code
-serves hypothesis (``proofs_check/strategies.py`` wraps ``data.draw`` in a
+serves hypothesis (``mabsense/testing/strategies.py`` wraps ``data.draw`` in a
 :class:`HypothesisSource`, and shrinking works) and seeded searches from the
 command line (:class:`NumpySource` over an ``np.random.Generator``).
 
@@ -31,8 +31,8 @@ from typing import Protocol
 import networkx as nx
 import numpy as np
 
-from reference.domains import Monitoring, grid_graph
-from reference.model import MOMDP
+from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.model import MOMDP
 
 __all__ = [
     "VIOLATIONS",

@@ -44,12 +44,14 @@ __all__ = [
 BELIEF = 0
 ACTION = 1
 #: Slots of the counter array the kernels share: belief nodes, action nodes,
-#: pruned action nodes, next free record row.
+#: pruned action nodes, next free record row, and bounds that were not numbers
+#: (NaN, or an infinite U from a finite bound: RTBSS then refuses its answer).
 BELIEF_NODES = 0
 ACTION_NODES = 1
 PRUNED_NODES = 2
 NEXT_ROW = 3
-N_COUNTERS = 4
+BAD_BOUNDS = 4
+N_COUNTERS = 5
 
 
 #: Fields of a Trace: counters, per-depth scratch, then the record (one row per node).

@@ -26,15 +26,15 @@ import numpy as np
 from tabulate import tabulate
 from tqdm import tqdm
 
-from reference.counterexamples import CLAIMS, Counterexample, check_instance, store
-from reference.exact import compare
-from reference.random_problems import (
+from mabsense.reference.exact import compare
+from mabsense.reference.relaxations import Bounds, bounds
+from mabsense.reference.theory.counterexamples import CLAIMS, Counterexample, check_instance, store
+from mabsense.reference.theory.random_problems import (
     VIOLATIONS,
     NumpySource,
     random_momdp,
     random_monitoring,
 )
-from reference.relaxations import Bounds, bounds
 
 __all__ = ["ClaimResult", "git_revision", "run_checks", "write_report"]
 
@@ -184,7 +184,7 @@ def _describe(claim: str, example: Counterexample, path: Path | None) -> str:
 
 def check_structure(rng: np.random.Generator, instances: int, show: bool) -> list[ClaimResult]:
     """Section V: Case 1 satisfies Properties 1-3; Case 2 breaks Property 2."""
-    from reference.theory import check_property1, check_property2, check_property3
+    from mabsense.reference.theory.checks import check_property1, check_property2, check_property3
 
     case1 = ClaimResult(
         "structure/case1",
@@ -212,8 +212,8 @@ def check_structure(rng: np.random.Generator, instances: int, show: bool) -> lis
 
 def check_corollary(rng: np.random.Generator, instances: int, show: bool) -> list[ClaimResult]:
     """Corollary 1 (eqs. 9, 10) and Proposition 1's four MAB requirements."""
-    from reference.belief import initial_belief, successors
-    from reference.theory import (
+    from mabsense.reference.belief import initial_belief, successors
+    from mabsense.reference.theory.checks import (
         check_mab_requirements,
         check_mi_separation,
         check_posterior_separation,
@@ -272,9 +272,9 @@ def check_corollary(rng: np.random.Generator, instances: int, show: bool) -> lis
 
 def check_lagrangian(rng: np.random.Generator, instances: int, show: bool) -> list[ClaimResult]:
     """Our Lagrangian (Whittle) bound, both variants, is >= V* (issue 5)."""
-    from reference.belief import initial_belief
-    from reference.value_iteration import ValueIteration
-    from reference.whittle import lagrangian_minimum
+    from mabsense.reference.belief import initial_belief
+    from mabsense.reference.value_iteration import ValueIteration
+    from mabsense.reference.whittle import lagrangian_minimum
 
     results = {
         variant: ClaimResult(

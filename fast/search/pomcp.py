@@ -3,9 +3,9 @@
 Assumptions:
 * Particle POMCP scores a step from one sampled state, but R(b, a) = I(Y'; Z' | a)
   is a function of the belief, not of a state.  So each tree node holds the exact
-  factored belief (fast/belief.py): a node is reached by an action-observation
+  factored belief (fast/model/belief.py): a node is reached by an action-observation
   history, and its belief is tau(b, a, z) applied along it.
-* Each step is scored by the exact R(b, a) (fast/information.py).  Its expectation
+* Each step is scored by the exact R(b, a) (fast/model/information.py).  Its expectation
   over z equals that of the entropy-difference estimator H(b_pred) - H(b') (eq. 2
   with the sampled z), which is the same quantity with sampling noise; MI has none.
 * Rewards are in nats, 0 <= R <= ln 2 per step, so a return over h steps is at
@@ -19,7 +19,7 @@ N(b, a)) with c = ``exploration`` (nats; ties to the lowest index) — sample
 z ~ p(z | b, a) with the next uniform u (z = 1 iff u (p0 + p1) < p1), move to
 tau(b, a, z), add R(b, a).  The first (action node, z) not in the tree gets one
 new belief node (one per simulation), and the return from it to depth T is
-estimated by a rollout (``random``: uniform over A(x); ``greedy``: pi_G, fast/bounds.py).
+estimated by a rollout (``random``: uniform over A(x); ``greedy``: pi_G, fast/search/bounds.py).
 The discounted returns are backed up along the path: N(b) and N(b, a) count
 visits, Q(b, a) is the mean return.  The recommendation is the root action with
 the highest mean Q (ties to the lowest index), its value that mean.
@@ -35,7 +35,7 @@ tree (test_the_same_seed_gives_the_same_tree_and_action).
 
 The tree is flat arrays (as BasicPOMCP's POMCPTree): belief node k has the
 action nodes k * D + j (j-th action of A(x_k)), and ``child[k * D + j, z]`` is the
-(action node, z) -> belief node lookup.  Counts (fast/exhaustive.py convention):
+(action node, z) -> belief node lookup.  Counts (fast/search/exhaustive.py convention):
 belief nodes = the tree's nodes, action nodes = those visited at least once.
 """
 
@@ -48,12 +48,12 @@ import networkx as nx
 import numpy as np
 from numba import njit
 
-from fast.belief import LazyBelief, likelihoods, posterior, touch
-from fast.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
+from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch
+from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
 
 if TYPE_CHECKING:
-    from fast.belief import Belief
-    from fast.problem import FactoredProblem
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = ["SearchTree", "search", "tree_graph"]
 
@@ -248,7 +248,7 @@ def action_nodes(tree: SearchTree) -> int:
 
 
 def tree_graph(tree: SearchTree, problem: FactoredProblem) -> nx.DiGraph:
-    """The POMCP tree as a DiGraph (fast/tree.py attributes, plus ``visits``).
+    """The POMCP tree as a DiGraph (fast/search/tree.py attributes, plus ``visits``).
 
     Belief node k keeps id k; its ``value`` is max_a Q(b, a) over visited actions
     (the tree's estimate of V); action nodes follow, with ``value`` = Q(b, a),

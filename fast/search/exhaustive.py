@@ -1,11 +1,11 @@
 """Exhaustive search of eq. (3) over the whole belief tree to depth T.
 
-Assumptions: factored beliefs (fast/problem.py); every node to depth T is visited.
+Assumptions: factored beliefs (fast/model/problem.py); every node to depth T is visited.
 
     Q_h(b, a) = R(b, a) + gamma * sum_{z: p(z|b,a) > 0} p(z | b, a) V*_{h-1}(tau(b, a, z)),
     V*_h(b)   = max_{a in A(x)} Q_h(b, a),        V*_0 = 0,
 
-by depth-first recursion in numba on lazy factored beliefs (fast/belief.py): a
+by depth-first recursion in numba on lazy factored beliefs (fast/model/belief.py): a
 node changes one cell, then restores it.  The max scans A(x) in index order and
 keeps the incumbent unless beaten by more than TIE_TOLERANCE (exact ties go to
 the lowest index, as in the reference).  Checked against the exact reference
@@ -21,7 +21,7 @@ by recursion or at the last step as R(b, a).  For a full tree with every
 p(z | b, a) > 0, belief nodes = 1 + 2 * action nodes.  tests/test_fast_planners.py
 counts a 2-cell tree by hand.
 
-Which one Table I of the paper counts.  ``python -m fast.benchmark table1``
+Which one Table I of the paper counts.  ``mabsense bench --fast table1``
 prints the mean exhaustive counts over the 36 start cells of the 6x6 grid
 (every p(z | b, a) > 0 there, so the counts do not depend on the belief) beside
 Table I, and reports/case1.md does the same over the sampled beliefs: the
@@ -40,9 +40,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from fast.belief import LazyBelief, likelihoods, posterior, touch, untouch
-from fast.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
-from fast.tree import (
+from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch, untouch
+from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
+from mabsense.fast.search.tree import (
     ACTION,
     ACTION_NODES,
     BELIEF,
@@ -56,8 +56,8 @@ from fast.tree import (
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from fast.belief import Belief
-    from fast.problem import FactoredProblem
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = ["SearchResult", "run_search", "search"]
 
@@ -86,7 +86,7 @@ def _value(b: LazyBelief, tr: Trace, x: int, d: int, me: int) -> float:
 
     Leaves Q_h(b, a_j) in tr.rows[d, 3, j] and the argmax index in tr.best[d];
     ``me`` is this node's record row (when tr.on).  Fields are read where they
-    are used (fast/belief.py, performance notes).
+    are used (fast/model/belief.py, performance notes).
     """
     h = b.horizon - d
     value, arg = -np.inf, -1

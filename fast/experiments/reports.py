@@ -29,9 +29,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from tabulate import tabulate
 
-from fast import paper
-from fast.experiments import AGREE_TOL
-from fast.stats import wilson_interval
+from mabsense.fast.experiments import paper
+from mabsense.fast.experiments.runner import AGREE_TOL
+from mabsense.fast.experiments.stats import wilson_interval
 
 __all__ = ["write_reports"]
 

@@ -3,12 +3,12 @@
     decision = plan(RTBSS(bound="whittle-k"), problem, belief, horizon=6)
     decision.action, decision.value, decision.q_values, decision.belief_nodes, ...
 
-* :class:`Exhaustive` — eq. (3) over the full belief tree (fast/exhaustive.py).
+* :class:`Exhaustive` — eq. (3) over the full belief tree (fast/search/exhaustive.py).
 * :class:`RTBSS` — branch and bound with V^{pi_G} and a relaxed greedy bound or a
-  valid Lagrangian bound (fast/rtbss.py, fast/bounds.py, fast/whittle.py).
-* :class:`POMCP` — UCT over the belief MDP with the exact reward (fast/pomcp.py).
+  valid Lagrangian bound (fast/search/rtbss.py, fast/search/bounds.py, fast/search/whittle.py).
+* :class:`POMCP` — UCT over the belief MDP with the exact reward (fast/search/pomcp.py).
 
-Counts follow the convention of fast/exhaustive.py (belief nodes and action
+Counts follow the convention of fast/search/exhaustive.py (belief nodes and action
 nodes; the paper's Table I counts action nodes).  ``seconds`` is the wall time
 of the search itself (the per-belief tables and the search; not the networkx
 tree of ``tree=True``, for which exhaustive search and RTBSS run a second,
@@ -24,15 +24,24 @@ from dataclasses import dataclass, field
 import networkx as nx
 import numpy as np
 
-from fast import exhaustive, pomcp, rtbss
-from fast.belief import Belief, check_belief, initial_belief
-from fast.bounds import bound_code, greedy_value, relaxed_greedy_value
-from fast.problem import FactoredProblem
-from fast.tree import record_graph
-from fast.whittle import whittle_bound, whittle_curve, whittle_point
-from reference.value_iteration import check_horizon
+from mabsense.fast.model.belief import Belief, check_belief, initial_belief
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search import exhaustive, pomcp, rtbss
+from mabsense.fast.search.bounds import bound_code, greedy_value, relaxed_greedy_value
+from mabsense.fast.search.tree import record_graph
+from mabsense.fast.search.whittle import whittle_bound, whittle_curve, whittle_point
+from mabsense.reference.value_iteration import check_horizon
 
-__all__ = ["POMCP", "RTBSS", "Decision", "Exhaustive", "Planner", "plan", "warm_up"]
+__all__ = [
+    "PLANNER_TYPES",
+    "POMCP",
+    "RTBSS",
+    "Decision",
+    "Exhaustive",
+    "Planner",
+    "plan",
+    "warm_up",
+]
 
 LOWER_BOUNDS = ("greedy", "none")
 ROLLOUTS = ("random", "greedy")
@@ -42,10 +51,15 @@ ROLLOUTS = ("random", "greedy")
 class Exhaustive:
     """Exhaustive search of eq. (3) to depth T.  No settings."""
 
+    def _search(
+        self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
+    ) -> Decision:
+        return _plan_tree_search(problem, belief, horizon, tree, None)
+
 
 @dataclass(frozen=True)
 class RTBSS:
-    """RTBSS branch and bound (Ross et al. 2008, Algorithm 3.2; fast/rtbss.py).
+    """RTBSS branch and bound (Ross et al. 2008, Algorithm 3.2; fast/search/rtbss.py).
 
     Attributes:
         bound: the upper bound U, default ``"whittle-k"`` (valid): ``"none"`` (+inf, then RTBSS is
@@ -53,7 +67,7 @@ class RTBSS:
             ``"pk"`` (V_k^{pi_G}, k = h - 1: the cells within distance h of x; the
             paper's greedy bounds, not valid in general), ``"whittle"`` or
             ``"whittle-k"`` (the Lagrangian bound of reference/whittle.py, plain or
-            k-step: valid, so RTBSS returns V* and an optimal action; fast/whittle.py).
+            k-step: valid, so RTBSS returns V* and an optimal action; fast/search/whittle.py).
         lower: the lower bound L, default ``"greedy"`` (V^{pi_G}, with the greedy
             action as the incumbent) or ``"none"`` (-inf).
     """
@@ -66,10 +80,15 @@ class RTBSS:
         if self.lower not in LOWER_BOUNDS:
             raise ValueError(f"lower: expected one of {list(LOWER_BOUNDS)}, got {self.lower!r}")
 
+    def _search(
+        self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
+    ) -> Decision:
+        return _plan_tree_search(problem, belief, horizon, tree, self)
+
 
 @dataclass(frozen=True)
 class POMCP:
-    """UCT over the belief MDP with the exact factored belief (fast/pomcp.py).
+    """UCT over the belief MDP with the exact factored belief (fast/search/pomcp.py).
 
     Attributes:
         simulations: simulations from the root, default 1000 (>= 1; the tree
@@ -94,8 +113,22 @@ class POMCP:
         if self.rollout not in ROLLOUTS:
             raise ValueError(f"rollout: expected one of {list(ROLLOUTS)}, got {self.rollout!r}")
 
+    def _search(
+        self,
+        problem: FactoredProblem,
+        belief: Belief,
+        horizon: int,
+        rng: np.random.Generator | None,
+        tree: bool,
+    ) -> Decision:
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError("POMCP needs rng=np.random.Generator (randomness is explicit)")
+        return _plan_pomcp(self, problem, belief, horizon, rng, tree)
+
 
 Planner = Exhaustive | RTBSS | POMCP
+#: The settings classes :func:`plan` accepts; each has a ``_search`` method.
+PLANNER_TYPES: tuple[type, ...] = (Exhaustive, RTBSS, POMCP)
 
 
 @dataclass(frozen=True)
@@ -109,7 +142,7 @@ class Decision:
         q_values: {a: Q} of the root actions the search evaluated (RTBSS: expanded
             actions, and the greedy incumbent with its value V^{pi_G} when it was
             returned without being expanded; POMCP: mean returns of visited actions).
-        belief_nodes: belief nodes of the search (fast/exhaustive.py convention).
+        belief_nodes: belief nodes of the search (fast/search/exhaustive.py convention).
         action_nodes: action nodes evaluated.
         seconds: wall time of the search.
         tree: the search tree (``plan(..., tree=True)``), else None.
@@ -139,7 +172,7 @@ def plan(
 ) -> Decision:
     """Choose an action at ``belief`` (None: b_0) for ``horizon`` decisions (eq. 3).
 
-    ``tree=True`` also returns the search tree as a networkx graph (fast/tree.py);
+    ``tree=True`` also returns the search tree as a networkx graph (fast/search/tree.py);
     it is meant for the trees RTBSS and POMCP build, or small exhaustive ones (the
     full exhaustive tree at T = 6 on the 6 x 6 grid has 1.4 million nodes).
 
@@ -151,15 +184,11 @@ def plan(
         raise ValueError(f"problem: expected a FactoredProblem, got {type(problem).__name__}")
     belief = initial_belief(problem) if belief is None else belief
     check_belief(problem, belief)
-    if isinstance(settings, Exhaustive):
-        return _plan_tree_search(problem, belief, horizon, tree, None)
-    if isinstance(settings, RTBSS):
-        return _plan_tree_search(problem, belief, horizon, tree, settings)
-    if isinstance(settings, POMCP):
-        if not isinstance(rng, np.random.Generator):
-            raise ValueError("POMCP needs rng=np.random.Generator (randomness is explicit)")
-        return _plan_pomcp(settings, problem, belief, horizon, rng, tree)
-    raise ValueError(f"settings: expected Exhaustive, RTBSS or POMCP, got {settings!r}")
+    search = getattr(settings, "_search", None)
+    if not isinstance(settings, PLANNER_TYPES) or search is None:
+        names = ", ".join(cls.__name__ for cls in PLANNER_TYPES)
+        raise ValueError(f"settings: expected one of {names}, got {settings!r}")
+    return search(problem, belief, horizon, rng, tree)
 
 
 def _plan_tree_search(
@@ -219,10 +248,9 @@ def _plan_pomcp(
     )
 
 
-def warm_up() -> float:
-    """Compile (or load from numba's cache) every kernel on a tiny problem; returns seconds."""
-    start = time.perf_counter()
-    problem = FactoredProblem(
+def _tiny_problem() -> FactoredProblem:
+    """Two cells in Case 2 shape: every kernel's argument types, at no cost."""
+    return FactoredProblem(
         prior=[0.3, 0.6],
         sensed=[[0.1, 0.9], [0.2, 0.8]],
         rest=[[0.1, 0.9], [0.0, 1.0]],
@@ -232,17 +260,33 @@ def warm_up() -> float:
         actions=[[0, 1], [0, 1]],
         x0=0,
     )
+
+
+def _every_planner() -> tuple[Planner, ...]:
+    tree_search = tuple(RTBSS(b) for b in ("none", "pu", "pk", "whittle", "whittle-k"))
+    return (Exhaustive(), *tree_search, RTBSS("pk", "none"), POMCP(8), POMCP(8, rollout="greedy"))
+
+
+def warm_up(settings: Planner | None = None) -> float:
+    """Compile (or load from numba's cache) the kernels of ``settings``; returns seconds.
+
+    ``settings`` None warms every planner and the bound helpers (what ``reproduce``
+    uses).  A planner's kernels are those its search calls: they are compiled on
+    a two-cell problem at T = 2 with the tree recorder and at T = 4 (the Whittle
+    kernels of t >= 3), so a later search times the search alone.
+    """
+    start = time.perf_counter()
+    problem = _tiny_problem()
     rng = np.random.default_rng(0)
-    every = (Exhaustive(), RTBSS("none"), RTBSS("pu"), RTBSS("pk", "none"), POMCP(8))
-    for settings in (*every, RTBSS("whittle"), RTBSS("whittle-k")):
-        plan(settings, problem, None, 2, rng=rng, tree=True)
-        plan(settings, problem, None, 4, rng=rng)  # the Whittle kernels of t >= 3
-    plan(POMCP(8, rollout="greedy"), problem, None, 2, rng=rng)
-    b = initial_belief(problem)
-    greedy_value(problem, b, 2)
-    relaxed_greedy_value(problem, b, 2)
-    relaxed_greedy_value(problem, b, 2, 1)
-    whittle_bound(problem, b, 2, "k")
-    whittle_point(problem, b, 2, 0)
-    whittle_curve(problem, b, 2)
+    for s in _every_planner() if settings is None else (settings,):
+        plan(s, problem, None, 2, rng=rng, tree=True)
+        plan(s, problem, None, 4, rng=rng)
+    if settings is None:
+        b = initial_belief(problem)
+        greedy_value(problem, b, 2)
+        relaxed_greedy_value(problem, b, 2)
+        relaxed_greedy_value(problem, b, 2, 1)
+        whittle_bound(problem, b, 2, "k")
+        whittle_point(problem, b, 2, 0)
+        whittle_curve(problem, b, 2)
     return time.perf_counter() - start

@@ -1,6 +1,6 @@
 """Greedy values: the lower bound V^{pi_G} and the relaxed "upper bounds" of Section IV.
 
-pi_G(b) = argmax_{a in A} R(b, a) (ties to the lowest index, see fast/information.py),
+pi_G(b) = argmax_{a in A} R(b, a) (ties to the lowest index, see fast/model/information.py),
 and for h remaining decisions
 
     V^{pi_G}_h(b) = R(b, a_G) + gamma * sum_z p(z | b, a_G) V^{pi_G}_{h-1}(tau(b, a_G, z)),
@@ -38,7 +38,7 @@ the pruning against a plain-Python RTBSS):
   the cells within graph distance h of x, A-hat_{h-1} = F^h({x}) (the reading of
   reference/relaxations.py); at a child tau(b, a, z) this is F^{h-1}({a});
 * ``whittle`` (3) and ``whittle-k`` (4): U_h(b) = the grid minimum of the Lagrangian
-  bound of reference/whittle.py, plain and k-step (fast/whittle.py).  These two are
+  bound of reference/whittle.py, plain and k-step (fast/search/whittle.py).  These two are
   valid upper bounds on V*, so RTBSS with them is exact (module ``rtbss``).
 
 At h = 2 (the most numerous bounded nodes) ``node_bounds`` reads L and the
@@ -74,7 +74,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from fast.belief import (
+from mabsense.fast.model.belief import (
     LazyBelief,
     _likelihoods,
     _posterior,
@@ -83,7 +83,7 @@ from fast.belief import (
     posterior,
     predicted_sensed,
 )
-from fast.information import (
+from mabsense.fast.model.information import (
     TIE_TOLERANCE,
     fill_memo,
     memo_lookup,
@@ -91,12 +91,12 @@ from fast.information import (
     root_belief,
     sensing_information,
 )
-from fast.whittle import WhittleState, one_step_bound, whittle_row
-from reference.value_iteration import check_horizon
+from mabsense.fast.search.whittle import WhittleState, one_step_bound, whittle_row
+from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
-    from fast.belief import Belief
-    from fast.problem import FactoredProblem
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = [
     "BOUND_CODES",
@@ -124,7 +124,7 @@ BOUND_CODES = {
     "whittle": BOUND_WHITTLE,
     "whittle-k": BOUND_WHITTLE_K,
 }
-#: The Lagrangian variant (fast/whittle.py) of each Whittle code.
+#: The Lagrangian variant (fast/search/whittle.py) of each Whittle code.
 WHITTLE_VARIANTS = {BOUND_WHITTLE: "plain", BOUND_WHITTLE_K: "k"}
 
 
@@ -164,7 +164,7 @@ def evaluate_trees(b: LazyBelief, n_tasks: int) -> None:
     Iterative depth-first evaluation of the greedy policy tree (at most 2^h - 1
     nodes; a call per node would cost more than the node), with ``touch``,
     ``untouch``, ``memo_lookup`` and ``fill_memo`` written out on local arrays
-    (fast/belief.py, performance notes).  The sums are taken in the recursive
+    (fast/model/belief.py, performance notes).  The sums are taken in the recursive
     order (z = 0 then 1; R + gamma * sum), so the values are those of the
     recursion of eq. (3) with the max replaced by pi_G.
 
@@ -324,7 +324,7 @@ def _step_rewards(
     children need when h = 2: a cell c != a_j keeps its version (memo), cell a_j
     has its posterior of age 0, sensed as ``fill_memo`` would (the same bits;
     ``_fresh_reward``, memoised in a stationary problem), or read off its arm
-    tree (``trees``: a Whittle state, fast/whittle.py, whose nodes hold the same
+    tree (``trees``: a Whittle state, fast/search/whittle.py, whose nodes hold the same
     bits).  Entries of an impossible z are not written.
     """
     for j in range(b.n_actions[x]):
@@ -693,7 +693,7 @@ def node_bounds(
     h = 1; BOUND_NONE gives +inf.  L(b) = V^{pi_G}_h(b), or -inf without ``lower``.
     The switch over bound codes is the ``bounded`` block: BOUND_PU and BOUND_PK add
     relaxed greedy trees (``_bound_tree``), all trees are evaluated in one
-    evaluate_trees call; the Whittle codes read ``ws`` (fast/whittle.py, which the
+    evaluate_trees call; the Whittle codes read ``ws`` (fast/search/whittle.py, which the
     search keeps at b's cell versions).
 
     Shortcut at h = 2 (the most numerous nodes): L = R(b, a_G) + gamma sum_z p(z)

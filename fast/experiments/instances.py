@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.domains import Monitoring, grid_graph
+from mabsense.reference.domains import Monitoring, grid_graph
 
 __all__ = ["CASES", "centre_cell", "paper_instance"]
 

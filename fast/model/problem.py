@@ -40,10 +40,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fast.belief import Belief
-from fast.information import binary_entropy
-from reference.domains import Monitoring
-from reference.model import MOMDP
+from mabsense.fast.model.belief import Belief
+from mabsense.fast.model.information import binary_entropy
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.model import MOMDP
 
 __all__ = ["FactoredProblem", "NotFactoredError", "SearchModel"]
 
@@ -213,7 +213,7 @@ class FactoredProblem:
     @classmethod
     def from_file(cls, path: str | Path) -> FactoredProblem:
         """Read a JSON problem file (reference/problem_file.py format)."""
-        from reference.problem_file import load
+        from mabsense.reference.problem_file import load
 
         return cls.from_monitoring(load(path))
 

@@ -1,9 +1,9 @@
 """Benchmarks of the fast planners on the paper's 6 x 6 domain (not timed tests).
 
-    python -m fast.benchmark                 # everything, 100 beliefs
-    python -m fast.benchmark rtbss --beliefs 20
-    python -m fast.benchmark whittle         # the valid bounds, Case 1 and Case 2
-    python -m fast.benchmark table1          # the counts behind Table I
+    mabsense bench --fast                      # everything, 100 beliefs
+    mabsense bench --fast rtbss --beliefs 20
+    mabsense bench --fast whittle              # the valid bounds, Case 1 and Case 2
+    mabsense bench --fast table1               # the counts behind Table I
 
 Kinds (each prints one table; figures are medians and means over one run):
 
@@ -26,7 +26,7 @@ them alike), with Python's garbage collector off during the timed loop (as
 * ``pomcp``: POMCP simulations per second at T = 6 from the centre cell; target
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
-  at T = 3..6 next to the paper's Table I (fast/exhaustive.py docstring).
+  at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
 """
 
 from __future__ import annotations
@@ -36,19 +36,18 @@ import gc
 import statistics
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from tabulate import tabulate
 
-from fast.belief import Belief
-from fast.instances import centre_cell, paper_instance
-from fast.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
-from fast.problem import FactoredProblem
+from mabsense.fast.experiments.instances import centre_cell, paper_instance
+from mabsense.fast.model.belief import Belief
+from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
 
 __all__ = ["KINDS", "main", "run"]
 
-KINDS = ("warmup", "exhaustive", "rtbss", "whittle", "pomcp", "table1")
 #: Speed-up targets over exhaustive search at T = 6 (issues 3 and 5).
 TARGETS = {"rtbss pk": 10.0, "rtbss whittle-k": 5.0}
 #: The paper's Table I: mean nodes of exhaustive search at T = 3..6.
@@ -209,28 +208,32 @@ def bench_table1(seed: int = 0) -> list[Row]:
     return rows
 
 
+#: Each benchmark kind and the function that makes its rows (see the module docstring).
+#: A new benchmark registers here; ``warmup`` runs cold, the others after ``warm_up``.
+BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
+    "warmup": lambda **_: bench_warmup(),
+    "exhaustive": lambda seed, **_: bench_exhaustive(seed),
+    "rtbss": lambda seed, beliefs, **_: bench_rtbss(seed, beliefs=beliefs),
+    "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
+    "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
+    "table1": lambda seed, **_: bench_table1(seed),
+}
+KINDS = tuple(BENCHMARKS)
+
+
 def run(kind: str, *, seed: int = 0, beliefs: int = 100, simulations: int = 200_000) -> list[Row]:
     """The rows of one benchmark kind (see the module docstring)."""
-    if kind == "warmup":
-        return bench_warmup()
-    warm_up()
-    if kind == "exhaustive":
-        return bench_exhaustive(seed)
-    if kind == "rtbss":
-        return bench_rtbss(seed, beliefs=beliefs)
-    if kind == "whittle":
-        return bench_whittle(seed, beliefs=beliefs)
-    if kind == "pomcp":
-        return bench_pomcp(seed, simulations=simulations)
-    if kind == "table1":
-        return bench_table1(seed)
-    raise ValueError(f"kind: expected one of {list(KINDS)}, got {kind!r}")
+    if kind not in BENCHMARKS:
+        raise ValueError(f"kind: expected one of {list(KINDS)}, got {kind!r}")
+    if kind != "warmup":
+        warm_up()
+    return BENCHMARKS[kind](seed=seed, beliefs=beliefs, simulations=simulations)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the benchmark tables; returns the exit code."""
     parser = argparse.ArgumentParser(
-        prog="python -m fast.benchmark", description="Benchmarks of the fast planners."
+        prog="mabsense bench --fast", description="Benchmarks of the fast planners."
     )
     parser.add_argument("kinds", nargs="*", help=f"any of {', '.join(KINDS)} (default: all)")
     parser.add_argument(

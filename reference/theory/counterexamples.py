@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reference.domains import Monitoring
-from reference.exact import InfoNumber, sign
-from reference.problem_file import dumps, load_with_notes
-from reference.random_problems import NumpySource, random_monitoring
-from reference.relaxations import Bounds, bounds
+from mabsense.reference.domains import Monitoring
+from mabsense.reference.exact import InfoNumber, sign
+from mabsense.reference.problem_file import dumps, load_with_notes
+from mabsense.reference.relaxations import Bounds, bounds
+from mabsense.reference.theory.random_problems import NumpySource, random_monitoring
 
 __all__ = [
     "CLAIMS",

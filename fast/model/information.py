@@ -9,7 +9,7 @@ mutual information (the form reference/information.py uses)
 with s = p(y'_a = 1 | a, b) and h the binary entropy; so 0 <= R <= ln 2.
 tests/test_fast_belief.py checks it against the exact reference within 1e-12.
 
-In the search kernels (lazy beliefs, fast/belief.py) R(b, a) of a cell untouched
+In the search kernels (lazy beliefs, fast/model/belief.py) R(b, a) of a cell untouched
 since the root is read from tables built once per decision, and that of a touched
 cell from a memo keyed by the cell's version (:func:`memo_lookup`, :func:`fill_memo`).
 
@@ -28,17 +28,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from fast.belief import LazyBelief, _check_action, predicted_sensed
+from mabsense.fast.model.belief import LazyBelief, _check_action, predicted_sensed
 
 if TYPE_CHECKING:
-    from fast.belief import Belief
-    from fast.problem import FactoredProblem, SearchModel
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem, SearchModel
 
 __all__ = ["TIE_TOLERANCE", "binary_entropy", "mutual_information", "sensing_information"]
 
 #: An action beats the incumbent only if its value is larger by more than this.
 TIE_TOLERANCE = 1e-12
-#: Widths of the greedy-tree kernel's work arrays (fast/bounds.py).
+#: Widths of the greedy-tree kernel's work arrays (fast/search/bounds.py).
 STACK_INTS, STACK_FLOATS, TASK_FIELDS = 4, 6, 6
 
 
@@ -66,7 +66,7 @@ def sensing_information(
 
 @njit(cache=True)
 def root_belief(model: SearchModel, p: np.ndarray) -> LazyBelief:
-    """The LazyBelief of marginals p at depth 0 in ``model`` (fast/belief.py).
+    """The LazyBelief of marginals p at depth 0 in ``model`` (fast/model/belief.py).
 
     ``root_s/root_r`` hold every cell's (s, R) at every depth d < T in the root
     version, so a search reads them for every cell untouched since the root;
@@ -145,7 +145,7 @@ def memo_lookup(b: LazyBelief, a: int, d: int) -> tuple[float, float, bool]:
     untouched since the root) or the memo; when not found, call :func:`fill_memo`.
 
     Split from fill_memo on purpose: an inline helper with no call inside costs
-    nothing (fast/belief.py, performance notes).
+    nothing (fast/model/belief.py, performance notes).
     """
     v = b.version[a]
     if v == 0:

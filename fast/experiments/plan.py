@@ -1,0 +1,130 @@
+"""What an experiment run computes: the paper's configurations, tasks and seeds.
+
+A *configuration* is one of the paper's four instance families ("1" = Case 1,
+"2-slow", "2-medium", "2-fast" = Case 2); a *task* is one instance of a
+configuration solved at every requested horizon by every planner of that
+configuration.  Instance i of configuration c is drawn from
+``np.random.default_rng([seed, CONFIG_ID[c], i])`` (:func:`instance_rng`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "CONFIGS",
+    "CONFIG_ID",
+    "RTBSS_BOUNDS",
+    "Plan",
+    "Task",
+    "describe",
+    "from_description",
+    "instance_rng",
+    "planner_names",
+    "tasks",
+]
+
+CONFIGS = ("1", "2-slow", "2-medium", "2-fast")
+CONFIG_ID = {c: i + 1 for i, c in enumerate(CONFIGS)}
+#: The paper's greedy bounds and the valid Lagrangian bounds (issue 5).
+RTBSS_BOUNDS = ("pu", "pk", "whittle", "whittle-k")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a run computes: the paper's sizes with ``full``, a reduced default otherwise."""
+
+    configs: tuple[str, ...]
+    horizons: tuple[int, ...]
+    beliefs: int
+    pomcp_budgets: tuple[int, ...]
+    seed: int
+
+    @classmethod
+    def make(
+        cls,
+        *,
+        full: bool = False,
+        case: str = "all",
+        horizons: Sequence[int] | None = None,
+        beliefs: int | None = None,
+        seed: int = 2015,
+        pomcp_budgets: Sequence[int] | None = None,
+    ) -> Plan:
+        """The reduced default (100 beliefs, T = 1..5, POMCP 10..10^3) or ``full``
+        (1000 beliefs, T = 1..6, POMCP 10..10^4); explicit options override."""
+        configs = {"1": ("1",), "2": CONFIGS[1:], "all": CONFIGS}.get(case)
+        if configs is None:
+            raise ValueError(f"case: expected 1, 2 or all, got {case!r}")
+        default_h = tuple(range(1, 7)) if full else tuple(range(1, 6))
+        default_n = (10, 100, 1000, 10000) if full else (10, 100, 1000)
+        plan = cls(
+            configs=configs,
+            horizons=tuple(horizons) if horizons else default_h,
+            beliefs=beliefs if beliefs is not None else (1000 if full else 100),
+            pomcp_budgets=tuple(pomcp_budgets) if pomcp_budgets else default_n,
+            seed=seed,
+        )
+        if not plan.horizons or min(plan.horizons) < 1:
+            raise ValueError(f"horizons: must be integers >= 1, got {plan.horizons}")
+        if plan.beliefs < 1:
+            raise ValueError(f"beliefs: must be at least 1, got {plan.beliefs}")
+        return plan
+
+
+def describe(plan: Plan) -> dict:
+    """The JSON description of a plan, stored with its records."""
+    return {
+        "configs": list(plan.configs),
+        "horizons": list(plan.horizons),
+        "beliefs": plan.beliefs,
+        "pomcp_budgets": list(plan.pomcp_budgets),
+        "seed": plan.seed,
+    }
+
+
+def from_description(data: dict) -> Plan:
+    """The plan of a stored description (inverse of :func:`describe`)."""
+    return Plan(
+        configs=tuple(data["configs"]),
+        horizons=tuple(data["horizons"]),
+        beliefs=data["beliefs"],
+        pomcp_budgets=tuple(data["pomcp_budgets"]),
+        seed=data["seed"],
+    )
+
+
+def planner_names(config: str, plan: Plan) -> list[str]:
+    """The planners run on a configuration, in record order (exhaustive first)."""
+    names = ["exhaustive"] + [f"rtbss-{b}" for b in RTBSS_BOUNDS]
+    if config == "1":
+        names += [f"pomcp-{n}" for n in plan.pomcp_budgets]
+    return names
+
+
+@dataclass(frozen=True)
+class Task:
+    """One instance of one configuration, at every horizon of the plan."""
+
+    config: str
+    instance: int
+    horizons: tuple[int, ...]
+    planners: tuple[str, ...]
+    seed: int
+
+
+def tasks(plan: Plan) -> list[Task]:
+    """Every task of a plan, configuration by configuration."""
+    return [
+        Task(c, i, plan.horizons, tuple(planner_names(c, plan)), plan.seed)
+        for c in plan.configs
+        for i in range(plan.beliefs)
+    ]
+
+
+def instance_rng(seed: int, config: str, instance: int) -> np.random.Generator:
+    """The generator of instance ``instance`` of ``config``."""
+    return np.random.default_rng([seed, CONFIG_ID[config], instance])

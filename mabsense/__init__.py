@@ -1,0 +1,52 @@
+"""mabsense: optimal sensing in mixed-observability POMDPs, exact and fast.
+
+The workflow (values are in nats)::
+
+    import mabsense
+
+    spec = mabsense.load("tests/problems/two_cells_case1.json")  # exact problem file
+    problem = mabsense.FactoredProblem.from_monitoring(spec)      # float64, per cell
+    belief = problem.initial_belief()
+    decision = mabsense.plan(mabsense.RTBSS(), problem, belief, horizon=3, tree=True)
+    decision.action, decision.value, decision.tree                # networkx DiGraph
+    belief = mabsense.update(problem, belief, decision.action, z=1)
+    exact = mabsense.solve(spec.to_momdp(), horizon=3)            # exact V*, optimal set
+
+Subpackages: ``mabsense.reference`` (the exact oracle), ``mabsense.fast`` (float64
+and numba planners, experiments).  Names are loaded on first use.
+"""
+
+from mabsense._lazy import lazy_exports
+
+__version__ = "0.2.0"
+
+_EXPORTS = {
+    # problem files and problems
+    "load": "mabsense.reference.problem_file",
+    "loads": "mabsense.reference.problem_file",
+    "Monitoring": "mabsense.reference.domains",
+    "MOMDP": "mabsense.reference.model",
+    "ProblemError": "mabsense.reference.model",
+    "FactoredProblem": "mabsense.fast.model.problem",
+    # beliefs and information (fast, per cell)
+    "Belief": "mabsense.fast.model.belief",
+    "update": "mabsense.fast.model.belief",
+    "successors": "mabsense.fast.model.belief",
+    "mutual_information": "mabsense.fast.model.information",
+    # planning
+    "plan": "mabsense.fast.search.planners",
+    "Decision": "mabsense.fast.search.planners",
+    "Exhaustive": "mabsense.fast.search.planners",
+    "RTBSS": "mabsense.fast.search.planners",
+    "POMCP": "mabsense.fast.search.planners",
+    "warm_up": "mabsense.fast.search.planners",
+    # exact values
+    "solve": "mabsense.reference.value_iteration",
+    "bounds": "mabsense.reference.relaxations",
+    "lagrangian_minimum": "mabsense.reference.whittle",
+    "InfoNumber": "mabsense.reference.exact",
+    "compare": "mabsense.reference.exact",
+}
+__all__ = sorted(_EXPORTS)
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

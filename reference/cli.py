@@ -1,0 +1,142 @@
+"""The exact half's subcommands: ``mabsense exact`` and ``mabsense theory``.
+
+* ``exact PROBLEM.json --horizon T``: V*, V^piG and the relaxation values, exactly.
+* ``theory``: check the paper's claims on random instances, write reports/theory.md
+  and store the certified counterexamples under proofs_check/counterexamples/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from mabsense.options import UsageError, positive_int
+
+__all__ = ["register"]
+
+
+def _exact_json(value: object) -> dict:
+    return {"exact": str(value), "float": float(value)}
+
+
+def _lagrangian(spec: object, horizon: int) -> dict:
+    """The valid Lagrangian bounds (reference/whittle.py) at the file's prior, by name.
+
+    B_lagrangian is the plain variant, B_lagrangian_k the k-step one; each is the
+    certified smallest B(lambda) found (grid, then exact cutting planes).
+    """
+    from mabsense.reference.whittle import lagrangian_minimum
+
+    return {
+        "B_lagrangian": lagrangian_minimum(spec, None, horizon, "plain"),
+        "B_lagrangian_k": lagrangian_minimum(spec, None, horizon, "k"),
+    }
+
+
+def cmd_exact(args: argparse.Namespace) -> int:
+    """``mabsense exact``: the six values of eq. (6) and the greedy bounds, exactly."""
+    from mabsense.reference.exact import compare
+    from mabsense.reference.limits import exact_tree_size
+    from mabsense.reference.problem_file import load
+    from mabsense.reference.relaxations import bounds
+
+    spec = load(args.problem)
+    problem = spec.to_momdp()
+    size = exact_tree_size(problem, args.horizon)
+    if size > args.max_nodes:
+        raise UsageError(
+            f"instance too large for the exact reference: about {size} belief nodes "
+            f"at horizon {args.horizon} (limit {args.max_nodes}; raise it with --max-nodes)"
+        )
+    result = bounds(problem, horizon=args.horizon)
+    values = result.values()
+    inequalities = result.inequalities()
+    lagrangian = _lagrangian(spec, args.horizon) if args.lagrangian else {}
+    for name, minimum in lagrangian.items():
+        values[name] = minimum.value
+        inequalities[f"V_star <= {name}"] = compare(result.V_star, minimum.value) <= 0
+    if args.json:
+        out = {name: _exact_json(v) for name, v in values.items()}
+        out["optimal_actions"] = list(result.optimal_actions)
+        out["greedy_action"] = result.greedy_action
+        out["horizon"] = args.horizon
+        out["k"] = result.k
+        out["q_values"] = {str(a): _exact_json(q) for a, q in result.q_values.items()}
+        out["inequalities"] = inequalities
+        if lagrangian:
+            out["lagrangian_lambda"] = {n: str(m.lam) for n, m in lagrangian.items()}
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    from tabulate import tabulate
+
+    rows = [(name, f"{float(v):.12f}", f"{v.bits():.12f}") for name, v in values.items()]
+    print(
+        f"{args.problem}: horizon T={args.horizon}, k={result.k} (k = T - 1), start cell {spec.x0}"
+    )
+    print(tabulate(rows, headers=["value", "nats", "bits"], disable_numparse=True))
+    print()
+    print("exact values (nats; exact in Q + span{ln p}):")
+    for name, v in values.items():
+        print(f"  {name} = {v}")
+    print()
+    print(f"optimal actions: {list(result.optimal_actions)}")
+    print(f"greedy action:   {result.greedy_action}")
+    print()
+    for name, minimum in lagrangian.items():
+        print(f"{name}: minimum over lambda at lambda = {minimum.lam}")
+    if lagrangian:
+        print()
+    checks = [(claim, "holds" if ok else "FAILS") for claim, ok in inequalities.items()]
+    print(tabulate(checks, headers=["(in)equality", "on this instance"]))
+    return 0
+
+
+def cmd_theory(args: argparse.Namespace) -> int:
+    """``mabsense theory``: the seeded exact search of the paper's claims."""
+    from pathlib import Path
+
+    from mabsense.reference.theory.report import run_checks, write_report
+
+    folder = None if args.no_store else Path(args.counterexamples)
+    results = run_checks(args.seed, args.instances, folder, show=not args.quiet)
+    command = f"mabsense theory --seed {args.seed} --instances {args.instances}"
+    write_report(results, Path(args.out), command, args.seed)
+    for r in results:
+        print(f"{r.verdict:6}  {r.claim}  ({r.failures}/{r.tried} failed)")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``exact`` and ``theory`` to the ``mabsense`` parser."""
+    p = sub.add_parser("exact", help="exact V*, V^piG and the relaxation values of a problem file")
+    p.add_argument("problem", help="a JSON problem file (see reference/problem_file.py)")
+    p.add_argument("--horizon", "-T", type=positive_int, required=True, help="decisions T >= 1")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--max-nodes",
+        type=positive_int,
+        default=200_000,
+        help="refuse instances whose estimated belief trees exceed this (default 200000)",
+    )
+    p.add_argument(
+        "--lagrangian",
+        action="store_true",
+        help="also the valid Lagrangian (Whittle) bounds B_lagrangian, B_lagrangian_k",
+    )
+    p.set_defaults(run=cmd_exact)
+
+    p = sub.add_parser("theory", help="check the paper's claims exactly; write reports/theory.md")
+    p.add_argument("--instances", type=positive_int, default=60, help="per check (default 60)")
+    p.add_argument("--seed", type=int, default=2015, help="seed of the random instances")
+    p.add_argument("--out", default="reports/theory.md", help="the report (reports/theory.md)")
+    p.add_argument(
+        "--counterexamples",
+        default="proofs_check/counterexamples",
+        help="folder for the certified counterexamples found (proofs_check/counterexamples)",
+    )
+    p.add_argument("--no-store", action="store_true", help="do not store counterexamples")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(run=cmd_theory)

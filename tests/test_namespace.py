@@ -1,0 +1,116 @@
+"""One import name: mabsense, mabsense.reference, mabsense.fast (issue 9).
+
+* No source imports the folders reference/ or fast/ as top-level packages
+  (ruff's banned-api says the same; this test needs no ruff).
+* The wheel installs only ``mabsense``: imported from outside the checkout,
+  ``import fast`` and ``import reference`` fail and ``import mabsense`` works.
+"""
+
+import ast
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SOURCES = [
+    p
+    for folder in ("mabsense", "reference", "fast", "tests", "proofs_check")
+    for p in (ROOT / folder).rglob("*.py")
+    if "__pycache__" not in p.parts
+]
+BANNED = {"reference", "fast"}
+
+
+def _top_level_imports(path: Path) -> list[tuple[int, str]]:
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            out.append((node.lineno, node.module))
+    return out
+
+
+def test_no_bare_reference_or_fast_import() -> None:
+    bad = [
+        f"{p.relative_to(ROOT)}:{line}: import {name}"
+        for p in SOURCES
+        for line, name in _top_level_imports(p)
+        if name.split(".")[0] in BANNED
+    ]
+    assert not bad, "\n".join(bad)
+
+
+def test_tests_do_not_import_proofs_check_internals() -> None:
+    bad = [
+        f"{p.relative_to(ROOT)}:{line}: import {name}"
+        for p in (ROOT / "tests").rglob("*.py")
+        for line, name in _top_level_imports(p)
+        if name.split(".")[0] == "proofs_check"
+    ]
+    assert not bad, "\n".join(bad)
+
+
+def test_import_mabsense_is_cheap() -> None:
+    """The public API loads lazily: no numba, sympy or numpy on ``import mabsense``."""
+    code = (
+        "import sys, mabsense\n"
+        "print(sorted(m for m in ('numba', 'sympy', 'numpy') if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(ROOT)],
+        check=True,
+        capture_output=True,
+    )
+    (found,) = out.glob("mabsense-*.whl")
+    return found
+
+
+def test_the_wheel_holds_one_top_level_package(wheel: Path) -> None:
+    names = zipfile.ZipFile(wheel).namelist()
+    tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
+    assert tops == {"mabsense"}
+    for module in ("reference/exact.py", "fast/search/rtbss.py", "fast/experiments/runner.py"):
+        assert f"mabsense/{module}" in names
+
+
+def test_installed_from_the_wheel_outside_the_checkout(wheel: Path, tmp_path: Path) -> None:
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    code = """
+import importlib, sys
+for name in ("fast", "reference"):
+    try:
+        importlib.import_module(name)
+    except ImportError:
+        pass
+    else:
+        sys.exit(f"import {name} works: it must not")
+import mabsense, mabsense.reference.exact, mabsense.fast.search.planners
+from mabsense.reference.exact import ln
+assert float(ln(2)) > 0.69
+print(mabsense.reference.exact.__file__)
+print(mabsense.fast.search.planners.__file__)
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=elsewhere,
+        env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    for line in done.stdout.split():
+        assert Path(line).is_relative_to(site), line
