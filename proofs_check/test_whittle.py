@@ -23,6 +23,7 @@ from __future__ import annotations
 from fractions import Fraction
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -33,6 +34,7 @@ from mabsense.reference.exact import InfoNumber, compare
 from mabsense.reference.model import MOMDP
 from mabsense.reference.problem_file import load_with_notes
 from mabsense.reference.relaxations import bounds
+from mabsense.reference.theory.random_problems import NumpySource, random_momdp
 from mabsense.reference.whittle import (
     LagrangianRelaxation,
     NotDecomposable,
@@ -165,28 +167,39 @@ def test_case1_minimum_is_not_negative(spec: Monitoring, horizon: int) -> None:
 
 
 @given(
-    st.sampled_from(["property1", "property2", "property3", "factored_prior"]).flatmap(
+    st.sampled_from(["property1", "property3", "factored_prior"]).flatmap(
         lambda v: momdps(violate=(v,)).map(lambda p: (v, p))
     ),
     st.integers(1, 2),
 )
-def test_violations_are_refused_or_bounded(case, horizon: int) -> None:
-    """Overlapping blocks, observations of other blocks and correlated priors are refused.
+def test_violations_that_couple_arms_are_refused(case, horizon: int) -> None:
+    """Overlapping blocks, observations of other blocks and correlated priors never split
+    into independent arms: both variants refuse them (note (i))."""
+    _, problem = case
+    for variant in ("k", "plain"):
+        with pytest.raises(NotDecomposable):
+            relaxation(problem, None, horizon, variant)
 
-    A Property-2 violation (a variable moves under another block's action)
-    still decomposes when that motion is the block's only rest kernel
-    (note (i)); then the bound must hold.
-    """
-    violation, problem = case
-    try:
-        rel = relaxation(problem, None, horizon, "k")
-    except NotDecomposable:
-        return
-    assert violation == "property2"
-    values = bounds(problem, horizon=horizon)
-    assert compare(rel.minimum().value, values.V_star) >= 0
-    plain = relaxation(problem, None, horizon, "plain").minimum().value
-    assert compare(plain, values.V_u_star) >= 0
+
+def test_property2_violations_are_refused_or_bounded() -> None:
+    """A Property-2 violation (a variable moves under another block's action) still
+    decomposes when that motion is the block's only rest kernel (note (i)); then the
+    bound must hold.  Both branches are exercised on 40 seeded instances."""
+    decomposed = refused = 0
+    for seed in range(40):
+        source = NumpySource(np.random.default_rng([seed, 7]))
+        problem = random_momdp(source, violate=("property2",))
+        try:
+            rel = relaxation(problem, None, 2, "k")
+        except NotDecomposable:
+            refused += 1
+            continue
+        decomposed += 1
+        values = bounds(problem, horizon=2)
+        assert compare(rel.minimum().value, values.V_star) >= 0
+        plain = relaxation(problem, None, 2, "plain").minimum().value
+        assert compare(plain, values.V_u_star) >= 0
+    assert decomposed >= 10 and refused >= 10, (decomposed, refused)
 
 
 @pytest.mark.parametrize("path", COUNTEREXAMPLES, ids=[p.name for p in COUNTEREXAMPLES])

@@ -157,14 +157,51 @@ def test_bad_case_is_refused() -> None:
         paper_instance(np.random.default_rng(0), "3")
 
 
-def test_table_one_counts() -> None:
-    """The action- and belief-node means of the fast/search/exhaustive.py docstring."""
-    fp = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(0), "1"))
-    expected = {3: (3.9e2, 7.8e2), 4: (3.5e3, 7.0e3), 5: (3.2e4, 6.4e4), 6: (2.9e5, 5.8e5)}
-    for horizon, (actions, beliefs) in expected.items():
-        runs = [plan(Exhaustive(), fp, Belief(x, fp.prior), horizon) for x in range(36)]
-        assert np.mean([d.action_nodes for d in runs]) == pytest.approx(actions, rel=0.02)
-        assert np.mean([d.belief_nodes for d in runs]) == pytest.approx(beliefs, rel=0.02)
+def _grid_moves(width: int, height: int) -> dict[int, list[int]]:
+    """A(x) = {x} + N(x) of the 4-connected grid, cells row-major (built here, not read)."""
+    moves = {}
+    for x in range(width * height):
+        r, c = divmod(x, width)
+        near = [(r, c), (r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)]
+        moves[x] = sorted(i * width + j for i, j in near if 0 <= i < height and 0 <= j < width)
+    return moves
+
+
+def _tree_counts(
+    moves: dict, p: list[float], x: int, h: int, chains: list, q: float
+) -> tuple[int, int]:
+    """(belief nodes below the root, action nodes) of the full tree, by walking it."""
+    if h == 0:
+        return 0, 0
+    beliefs = actions = 0
+    for a in moves[x]:
+        actions += 1
+        p01, p11 = chains[a]
+        s = (1 - p[a]) * p01 + p[a] * p11
+        for z in (0, 1):
+            like1, like0 = (1 - q, q) if z else (q, 1 - q)
+            eta = s * like1 + (1 - s) * like0
+            if eta > 0:
+                child = list(p)
+                child[a] = s * like1 / eta
+                b, n = _tree_counts(moves, child, a, h - 1, chains, q)
+                beliefs, actions = beliefs + 1 + b, actions + n
+    return beliefs, actions
+
+
+def test_table_one_counts_equal_an_independent_tree_walk() -> None:
+    """Table I's counts (fast/search/exhaustive.py docstring) for every start cell at
+    T <= 4, against a walk of the full tree written here; the paper's own numbers are a
+    reported figure only (reports/case1.md, `mabsense bench --fast table1`)."""
+    spec = paper_instance(np.random.default_rng(0), "1")
+    fp = FactoredProblem.from_monitoring(spec)
+    moves = _grid_moves(6, 6)
+    chains = [(float(p01), float(p11)) for p01, p11 in spec.sensed]
+    for horizon in (1, 2, 3, 4):
+        for x in range(36):
+            d = plan(Exhaustive(), fp, Belief(x, fp.prior), horizon)
+            beliefs, actions = _tree_counts(moves, fp.prior.tolist(), x, horizon, chains, 0.05)
+            assert (d.belief_nodes, d.action_nodes) == (1 + beliefs, actions), (horizon, x)
 
 
 @pytest.mark.parametrize("case", ["1", "2-fast"])

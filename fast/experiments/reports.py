@@ -44,6 +44,11 @@ BOUND_NAMES = {
 DYNAMICS = ("slow", "medium", "fast")
 
 
+#: The mark of a table of wall-clock times: the only tables two runs of the same
+#: command may differ in (fast/experiments/verify.py compares every other cell).
+WALL_CLOCK = "wall clock"
+
+
 def _group(records: Iterable[dict], *keys: str) -> dict[tuple, list[dict]]:
     out: dict[tuple, list[dict]] = defaultdict(list)
     for r in records:
@@ -114,27 +119,33 @@ def agreement(records: list[dict], planners: list[str], label: Callable[[str], s
 
 
 def nodes_and_time(records: list[dict], planners: list[str]) -> list[str]:
-    """Mean action nodes and mean/median milliseconds per decision, per planner and T."""
+    """Two tables per planner and T: mean action nodes (reproducible), and mean/median
+    milliseconds per decision (wall clock, marked so; ``verify`` skips it)."""
     by = _group(records, "planner", "horizon")
     hs = _horizons(records)
-    rows = []
+    nodes, times = [], []
     for p in planners:
-        cells = []
+        node_cells, time_cells = [], []
         for t in hs:
             rs = by.get((p, t), [])
             if not rs:
-                cells.append("-")
+                node_cells.append("-")
+                time_cells.append("-")
                 continue
             ms = [1000 * r["seconds"] for r in rs]
-            cells.append(
-                f"{_num(_mean(r['action_nodes'] for r in rs))} / "
-                f"{_mean(ms):.2f} / {statistics.median(ms):.2f}"
-            )
-        rows.append([p, *cells])
+            node_cells.append(_num(_mean(r["action_nodes"] for r in rs)))
+            time_cells.append(f"{_mean(ms):.2f} / {statistics.median(ms):.2f}")
+        nodes.append([p, *node_cells])
+        times.append([p, *time_cells])
+    headers = ["planner", *[f"T={t}" for t in hs]]
     return [
-        "Cells: mean action nodes / mean ms / median ms per decision.",
+        "Mean action nodes per decision:",
         "",
-        _table(rows, ["planner", *[f"T={t}" for t in hs]]),
+        _table(nodes, headers),
+        "",
+        f"Milliseconds per decision, mean / median ({WALL_CLOCK}):",
+        "",
+        _table(times, headers),
         "",
     ]
 
@@ -286,7 +297,7 @@ def run_time(records: list[dict], label: Callable[[str], str]) -> list[str]:
         for c in configs
     ]
     return [
-        "## Run time",
+        f"## Run time ({WALL_CLOCK})",
         "",
         "Seconds spent in the searches, summed over every decision of the configuration (the "
         "run's wall time adds instance set-up and storage; see README).",
@@ -366,6 +377,15 @@ def case1(records: list[dict], meta: dict, folder: Path) -> str:
     return "\n".join(lines)
 
 
+#: Tables II and III set our POMCP beside the paper's: not the same algorithm.
+POMCP_NOTE = (
+    "Not like for like: our POMCP is UCT over the belief MDP, each node holding the exact "
+    "factored belief and each step scored by the exact reward R(b, a) "
+    "(fast/search/pomcp.py); the paper's is Silver and Veness's particle POMCP, whose "
+    "belief and reward are estimated from particles. The paper's figures are in brackets."
+)
+
+
 def pomcp_tables(records: list[dict], pomcp: list[str]) -> list[str]:
     """Tables II and III: POMCP agreement and loss, ours beside the paper's."""
     by = _group(records, "planner", "horizon")
@@ -387,9 +407,13 @@ def pomcp_tables(records: list[dict], pomcp: list[str]) -> list[str]:
     return [
         "## Table II: POMCP recommendations agreeing with optimal",
         "",
+        POMCP_NOTE,
+        "",
         _table(agree_rows, ["simulations", *[f"T={t}" for t in hs]]),
         "",
         "## Table III: POMCP performance loss (mean / max over the disagreeing decisions)",
+        "",
+        "The same caveat as Table II: UCT on the exact belief, not the paper's particle POMCP.",
         "",
         _table(loss_rows, ["simulations", *[f"T={t}" for t in hs]]),
         "",

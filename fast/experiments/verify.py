@@ -1,0 +1,140 @@
+"""Check that the committed reports are the output of the committed code.
+
+    python -m mabsense.fast.experiments.verify [--workers 2] [--skip-theory]
+
+reruns ``mabsense reproduce --full`` into a temporary folder and compares every
+table cell of reports/case1.md and reports/case2.md with the fresh ones, except
+the tables marked as wall-clock times (``reports.WALL_CLOCK`` in their caption
+or section heading: the only cells two runs of one command may differ in); then
+reruns ``mabsense theory`` with the seed and instance count recorded in
+reports/theory.md and compares its tables the same way.  The first differing
+cell fails the check (exit code 1) with its file, section, row and column.
+CI runs it after the tests (.ci/run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from mabsense.fast.experiments.reports import WALL_CLOCK
+
+__all__ = ["Table", "compare_reports", "main", "tables"]
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class Table:
+    """One markdown table: where it stands, whether it holds wall-clock times, its cells."""
+
+    section: str
+    caption: str
+    rows: tuple[tuple[str, ...], ...]
+
+    @property
+    def wall_clock(self) -> bool:
+        """Marked as wall-clock times (in its caption or its section heading)."""
+        return WALL_CLOCK in self.caption or WALL_CLOCK in self.section
+
+
+def _cells(line: str) -> tuple[str, ...]:
+    return tuple(c.strip() for c in line.strip().strip("|").split("|"))
+
+
+def tables(text: str) -> list[Table]:
+    """The tables of a markdown text, in order, each with its section and caption."""
+    out, section, caption, rows = [], "", "", []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            if not re.fullmatch(r"\|[\s:|-]+\|", line.strip()):  # skip the --- rule
+                rows.append(_cells(line))
+            continue
+        if rows:
+            out.append(Table(section, caption, tuple(rows)))
+            rows = []
+        if line.startswith("#"):
+            section, caption = line.lstrip("#").strip(), ""
+        elif line.strip():
+            caption = line.strip()
+    return out
+
+
+def compare_reports(committed: str, fresh: str, name: str) -> list[str]:
+    """Differences between two reports' tables that are not wall-clock (empty: equal)."""
+    old = [t for t in tables(committed) if not t.wall_clock]
+    new = [t for t in tables(fresh) if not t.wall_clock]
+    problems = []
+    if [t.section for t in old] != [t.section for t in new]:
+        problems.append(
+            f"{name}: the tables differ in number or sections: "
+            f"{[t.section for t in old]} != {[t.section for t in new]}"
+        )
+        return problems
+    for a, b in zip(old, new, strict=True):
+        if len(a.rows) != len(b.rows):
+            problems.append(f"{name}: section {a.section!r}: {len(a.rows)} != {len(b.rows)} rows")
+            continue
+        header = a.rows[0]
+        for row_a, row_b in zip(a.rows, b.rows, strict=True):
+            for j, (x, y) in enumerate(zip(row_a, row_b, strict=False)):
+                if x != y:
+                    column = header[j] if j < len(header) else str(j)
+                    problems.append(
+                        f"{name}: section {a.section!r}, row {row_a[0]!r}, column {column!r}: "
+                        f"committed {x!r}, rerun {y!r}"
+                    )
+            if len(row_a) != len(row_b):
+                problems.append(f"{name}: section {a.section!r}, row {row_a[0]!r}: cell count")
+    return problems
+
+
+def _theory_command(text: str) -> tuple[int, int] | None:
+    match = re.search(r"mabsense theory --seed (\d+) --instances (\d+)", text)
+    return (int(match[1]), int(match[2])) if match else None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Rerun, compare, print the first difference; exit 0 (equal), 1 (differ)."""
+    from mabsense.cli import main as mabsense
+
+    parser = argparse.ArgumentParser(prog="python -m mabsense.fast.experiments.verify")
+    parser.add_argument("--workers", type=int, default=2, help="for the rerun (default 2)")
+    parser.add_argument("--reports", default=str(ROOT / "reports"), help="committed reports")
+    parser.add_argument("--skip-theory", action="store_true", help="do not rerun the theory")
+    args = parser.parse_args(argv)
+    committed = Path(args.reports)
+    problems: list[str] = []
+    with tempfile.TemporaryDirectory(prefix="mabsense-verify-") as tmp:
+        fresh = Path(tmp) / "reports"
+        rerun = ["reproduce", "--full", "--quiet", "--workers", str(args.workers)]
+        code = mabsense([*rerun, "--results", str(Path(tmp) / "results"), "--reports", str(fresh)])
+        if code != 0:
+            print(f"verify: the rerun of mabsense reproduce --full failed ({code})")
+            return 1
+        for name in ("case1.md", "case2.md"):
+            problems += compare_reports(
+                (committed / name).read_text(), (fresh / name).read_text(), name
+            )
+        theory = (committed / "theory.md").read_text()
+        recorded = _theory_command(theory)
+        if not args.skip_theory and recorded is not None:
+            seed, instances = recorded
+            out = Path(tmp) / "theory.md"
+            theory_run = ["theory", "--seed", str(seed), "--instances", str(instances)]
+            mabsense([*theory_run, "--out", str(out), "--no-store", "--quiet"])
+            problems += compare_reports(theory, out.read_text(), "theory.md")
+    if problems:
+        print(f"verify: {len(problems)} table cells differ; the first:\n  {problems[0]}")
+        return 1
+    print("verify: every table cell that is not a wall-clock time matches the committed reports")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
