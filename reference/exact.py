@@ -426,7 +426,11 @@ def sign(x: InfoNumber | Rational) -> int:
 
 
 def compare(a: InfoNumber | Rational, b: InfoNumber | Rational) -> int:
-    """Certified comparison: the sign of a - b."""
+    """Certified comparison of exact numbers: the sign of a - b (-1, 0 or 1).
+
+    ``a`` and ``b`` are InfoNumbers or rationals (Fraction, int).  Raises TypeError
+    for a float (floats are a view, never an operand).
+    """
     if not isinstance(a, InfoNumber):
         a = InfoNumber._make(_exact(a), {})
     return sign(a - b)

@@ -227,7 +227,12 @@ def parse(data: object) -> Monitoring:
 
 
 def loads(text: str) -> Monitoring:
-    """Parse a problem from JSON text (see the module docstring)."""
+    """Parse a problem from JSON text into an exact :class:`Monitoring` (module docstring).
+
+    Raises :class:`ProblemFileError` (a ``ProblemError``, a ``ValueError``) naming the
+    field for malformed JSON, a missing or unknown key, a number that is not exact
+    or a probability outside [0, 1].
+    """
     data, _ = loads_with_notes(text)
     return data
 
@@ -254,7 +259,11 @@ def loads_with_notes(text: str) -> tuple[Monitoring, dict]:
 
 
 def load(path: str | Path) -> Monitoring:
-    """Read a problem file (see the module docstring)."""
+    """Read a JSON problem file into an exact :class:`Monitoring` (module docstring).
+
+    Probabilities are read exactly (0.05 is 1/20).  Raises :class:`ProblemFileError`
+    naming the field (or the file, when it cannot be read).
+    """
     return load_with_notes(path)[0]
 
 

@@ -148,9 +148,11 @@ class Bounds:
 def bounds(
     problem: MOMDP, belief: Belief | None = None, horizon: int = 1, k: int | None = None
 ) -> Bounds:
-    """V*, V^{pi_G}, V_k*, V_u*, V_k^{pi_G}, V_u^{pi_G} at ``belief``, exactly.
+    """V*, V^{pi_G}, V_k*, V_u*, V_k^{pi_G}, V_u^{pi_G} at ``belief``, exactly (nats).
 
-    ``k`` defaults to horizon - 1 (module docstring).
+    ``k`` defaults to horizon - 1 (module docstring).  Returns :class:`Bounds`, whose
+    ``inequalities()`` decides eq. (6) and the paper's greedy claims exactly.  Raises
+    ValueError for a horizon that is not an integer >= 1 or a negative ``k``.
     """
     check_horizon(horizon)
     belief = initial_belief(problem) if belief is None else belief

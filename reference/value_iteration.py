@@ -163,7 +163,13 @@ class ValueIteration:
 
 
 def solve(problem: MOMDP, belief: Belief | None = None, horizon: int = 1) -> Solution:
-    """Solve eq. (3) exactly at ``belief`` (default b_0) for ``horizon`` decisions."""
+    """Solve eq. (3) exactly at ``belief`` (default b_0) for ``horizon`` decisions.
+
+    Returns a :class:`Solution`: V*_T(b) and every root Q_T(b, a) as exact
+    information numbers (nats), the exact optimal action set, the greedy action and
+    V^{pi_G}_T(b).  Raises ValueError for a horizon that is not an integer >= 1.
+    The cost grows as (|A| |Z|)^T: see ``mabsense.reference.limits``.
+    """
     check_horizon(horizon)
     belief = initial_belief(problem) if belief is None else belief
     vi = ValueIteration(problem)

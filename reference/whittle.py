@@ -974,7 +974,10 @@ def lagrangian_minimum(
        certified lower bound on inf_lambda B: value - lower is how far the
        answer can be from the best bound of this family.
     The answer is the certified smallest of all values computed (ties: the
-    smallest lambda).
+    smallest lambda).  Values are exact information numbers in nats, each >= V*
+    (``variant`` "k") or >= V_u* ("plain").  Raises :class:`NotDecomposable` (a
+    ValueError) for a problem that does not split into independent arms, and
+    ValueError for a bad horizon or variant.
     """
     return relaxation(problem_or_spec, belief, horizon, variant).minimum(refine)
 

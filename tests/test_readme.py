@@ -26,3 +26,16 @@ def test_the_readme_opens_with_the_two_setup_commands() -> None:
     main_job, tests = blocks[0].strip(), blocks[1].strip()
     assert main_job.endswith("mabsense reproduce") and "python3 -m venv .venv" in main_job
     assert "python -m pytest tests proofs_check" in tests and "python3 -m venv .venv" in tests
+
+
+def test_every_public_name_is_documented() -> None:
+    """Each name of ``import mabsense`` has a docstring; value-returning ones say nats."""
+    import mabsense
+
+    for name in mabsense.__all__:
+        doc = getattr(mabsense, name).__doc__ or ""
+        assert len(doc.strip()) > 30, name
+    for name in ("plan", "Decision", "solve", "bounds", "mutual_information", "lagrangian_minimum"):
+        assert "nats" in getattr(mabsense, name).__doc__, name
+    for name in ("plan", "solve", "bounds", "update", "load", "loads", "Belief", "compare"):
+        assert "Raises" in getattr(mabsense, name).__doc__, name

@@ -52,7 +52,12 @@ __all__ = [
 
 @dataclass(frozen=True, eq=False)
 class Belief:
-    """b = (x, p): the agent's cell and the marginals P(Y_i = 1), a read-only copy."""
+    """b = (x, p): the agent's cell and the marginals P(Y_i = 1), a read-only copy.
+
+    Raises ValueError for a negative or non-integer cell, or marginals that are not a
+    non-empty vector of numbers in [0, 1] (NaN included).  Whether it fits a problem
+    is checked where it is used (``check_belief``).
+    """
 
     x: int
     p: np.ndarray
@@ -139,7 +144,10 @@ def observation_probabilities(problem: FactoredProblem, belief: Belief, action: 
 def successors(
     problem: FactoredProblem, belief: Belief, action: int
 ) -> list[tuple[int, float, Belief]]:
-    """(z', p(z' | a, b), tau(b, a, z')) for every observation of positive probability."""
+    """(z', p(z' | a, b), tau(b, a, z')) for every observation of positive probability.
+
+    Raises ValueError for a belief that does not fit the problem or an action not in A(x).
+    """
     pred = predict(problem, belief, action)
     s = float(pred[action])
     out = []
@@ -152,7 +160,13 @@ def successors(
 
 
 def update(problem: FactoredProblem, belief: Belief, action: int, z: int) -> Belief:
-    """tau(b, a, z') of eq. (1); raises ZeroProbabilityObservation if p(z' | a, b) = 0."""
+    """tau(b, a, z') of eq. (1): the belief after sensing cell ``action`` and seeing ``z``.
+
+    Only cell a changes (its posterior); the others are predicted by their rest chains.
+    Raises ValueError for z not in {0, 1}, an action not in A(x) or a belief that does
+    not fit the problem, and :class:`ZeroProbabilityObservation` (a ValueError) when
+    p(z' | a, b) = 0.
+    """
     if z not in (0, 1):
         raise ValueError(f"z={z!r} is not an observation (0 or 1)")
     for z2, _, child in successors(problem, belief, action):

@@ -157,7 +157,10 @@ def memo_lookup(b: LazyBelief, a: int, d: int) -> tuple[float, float, bool]:
 
 
 def mutual_information(problem: FactoredProblem, belief: Belief, a: int) -> float:
-    """R(b, a) = I(Y'; Z' | a) of eq. (2), in nats."""
+    """R(b, a) = I(Y'; Z' | a) of eq. (2), in nats: I(Y'_a; Z') by eq. (10).
+
+    Raises ValueError for an action not in A(x) or a belief that does not fit the problem.
+    """
     _check_action(problem, belief, a)
     s = predicted_sensed(float(belief.p[a]), 0.0, 1.0, *problem.sensed[a])
     return float(

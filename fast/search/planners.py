@@ -49,7 +49,9 @@ ROLLOUTS = ("random", "greedy")
 
 @dataclass(frozen=True)
 class Exhaustive:
-    """Exhaustive search of eq. (3) to depth T.  No settings."""
+    """Exhaustive search of eq. (3) to depth T (fast/search/exhaustive.py): V* exactly
+    up to float64 rounding, and an optimal action (ties to the lowest cell).  No settings;
+    its cost is the full belief tree, about (2 |A(x)|)^T nodes."""
 
     def _search(
         self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
@@ -133,7 +135,7 @@ PLANNER_TYPES: tuple[type, ...] = (Exhaustive, RTBSS, POMCP)
 
 @dataclass(frozen=True)
 class Decision:
-    """A planner's answer at one belief.
+    """A planner's answer at one belief.  Values are in nats.
 
     Attributes:
         action: the chosen action (a cell of A(x)).
@@ -171,6 +173,9 @@ def plan(
     tree: bool = False,
 ) -> Decision:
     """Choose an action at ``belief`` (None: b_0) for ``horizon`` decisions (eq. 3).
+
+    Returns a :class:`Decision` (values in nats; ``seconds`` is the search alone: call
+    :func:`warm_up` first to keep numba's one-off compilation out of it).
 
     ``tree=True`` also returns the search tree as a networkx graph (fast/search/tree.py);
     it is meant for the trees RTBSS and POMCP build, or small exhaustive ones (the
