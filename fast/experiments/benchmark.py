@@ -27,6 +27,9 @@ them alike), with Python's garbage collector off during the timed loop (as
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
   at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
+* ``cli``: the ``seconds`` that ``mabsense plan`` reports for RTBSS at T = 6 on a
+  6 x 6 problem file against the same search timed warm in-process (target <= 2x),
+  and the CLI's ``warmup_seconds`` (numba cache load) apart.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 from tabulate import tabulate
@@ -87,6 +91,49 @@ def bench_exhaustive(seed: int = 0, horizon: int = 6, repeats: int = 5) -> list[
             "median s/decision": seconds,
             "belief nodes/s": rate,
             "target": "1e7/s " + ("met" if rate >= 1e7 else "MISSED"),
+        }
+    ]
+
+
+#: The problem file of the ``cli`` benchmark (a 6 x 6 Case 1 instance, seed 0).
+CLI_PROBLEM = Path(__file__).resolve().parents[2] / "tests" / "problems" / "paper_6x6_case1.json"
+
+
+def bench_cli(horizon: int = 6, runs: int = 7, repeats: int = 20) -> list[Row]:
+    """``mabsense plan --planner rtbss`` (whittle-k) at T = 6 on a 6 x 6 file: the
+    ``seconds`` the CLI reports (median over ``runs`` processes) against the same search
+    timed in this process once warm (median of ``repeats``): as the CLI makes it, the
+    first decision on a freshly loaded problem (its per-problem Whittle state included),
+    and repeated on one problem.  Issue 9's target: the CLI within 2x of the warm figure.
+    ``warmup_seconds`` (numba cache load in the CLI's process) is reported apart."""
+    import json
+    import subprocess
+
+    argv = [sys.executable, "-m", "mabsense", "plan", str(CLI_PROBLEM), "-T", str(horizon)]
+    argv += ["--planner", "rtbss", "--json"]
+    outs = [
+        json.loads(subprocess.run(argv, capture_output=True, text=True, check=True).stdout)
+        for _ in range(runs)
+    ]
+    warm_up(RTBSS())
+    fresh = statistics.median(
+        plan(RTBSS(), FactoredProblem.from_file(CLI_PROBLEM), None, horizon).seconds
+        for _ in range(repeats)
+    )
+    problem = FactoredProblem.from_file(CLI_PROBLEM)
+    repeated = statistics.median(
+        plan(RTBSS(), problem, None, horizon).seconds for _ in range(repeats)
+    )
+    cli = statistics.median(o["seconds"] for o in outs)
+    return [
+        {
+            "measure": f"plan --planner rtbss (whittle-k) T={horizon}, 6x6 file",
+            "CLI seconds": cli,
+            "CLI warmup_seconds": statistics.median(o["warmup_seconds"] for o in outs),
+            "warm, fresh problem": fresh,
+            "warm, same problem": repeated,
+            "CLI / warm fresh": cli / fresh,
+            "target": "<= 2x " + ("met" if cli <= 2 * fresh else "MISSED"),
         }
     ]
 
@@ -217,6 +264,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
+    "cli": lambda **_: bench_cli(),
 }
 KINDS = tuple(BENCHMARKS)
 

@@ -17,6 +17,8 @@ the project read the same instance.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from mabsense.reference.domains import Monitoring, grid_graph
@@ -69,3 +71,35 @@ def paper_instance(
 def centre_cell(width: int = 6, height: int = 6) -> int:
     """The cell (row height // 2, column width // 2), row-major: 21 on the 6 x 6 grid."""
     return (height // 2) * width + width // 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write one instance as a problem file: ``python -m mabsense.fast.experiments.instances
+    CONFIG SEED OUT.json [--width W --height H]`` (instance of ``np.random.default_rng(SEED)``)."""
+    import argparse
+
+    from mabsense.reference.problem_file import dump
+
+    parser = argparse.ArgumentParser(prog="python -m mabsense.fast.experiments.instances")
+    parser.add_argument("config", choices=sorted(CASES))
+    parser.add_argument("seed", type=int)
+    parser.add_argument("out")
+    parser.add_argument("--width", type=int, default=6)
+    parser.add_argument("--height", type=int, default=6)
+    args = parser.parse_args(argv)
+    spec = paper_instance(
+        np.random.default_rng(args.seed), args.config, width=args.width, height=args.height
+    )
+    command = (
+        f"python -m mabsense.fast.experiments.instances {args.config} {args.seed} "
+        f"{Path(args.out).name} --width {args.width} --height {args.height}"
+    )
+    dump(spec, args.out, notes={"made_by": command})
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
