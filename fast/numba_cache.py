@@ -6,12 +6,15 @@ such as ``LAMBDAS`` computed from the reference) could leave a stale kernel in
 the cache.  Here the cache folder is named after a SHA-256 of the *kernel
 sources*: every module of the package that uses numba, and every first-party
 module those import, transitively (read statically from their ``import``
-statements, function-level ones included; a package's ``__init__`` counts for
-each module below it).  A kernel's compiled code can depend only on code run
-by its own module, which is in that closure, so any edit that could change a
-kernel selects a new, empty folder, and no kernel older than its sources is
-ever loaded; edits elsewhere (the theory checks, the CLI, the reports) keep the
-compiled kernels.
+statements, function-level ones included).  A kernel's compiled code can depend
+only on code its module runs and on the names it imports, which are in that
+closure, so any edit that could change a kernel selects a new, empty folder,
+and no kernel older than its sources is ever loaded; edits elsewhere (the theory
+checks, the CLI, the reports, the public API's lazy name table) keep the
+compiled kernels.  A package ``__init__`` that Python merely passes through on
+the way to a submodule is not in the closure unless something imports a name
+from it: none of ours defines what a kernel reads (``mabsense/__init__.py`` only
+lists lazy names; ``fast/__init__.py`` sets this cache folder).
 
 :func:`configure` runs when ``mabsense.fast`` is first imported, before any
 kernel is defined (numba reads ``config.CACHE_DIR`` when a ``cache=True``
@@ -64,7 +67,8 @@ def _modules(roots: Mapping[str, Path]) -> dict[str, Path]:
 
 
 def _imports(path: Path, name: str, modules: Mapping[str, Path]) -> set[str]:
-    """First-party modules that ``path`` (module ``name``) imports, with their parents."""
+    """First-party modules that ``path`` (module ``name``) imports (a name imported
+    from a module counts as that module, or as its submodule of that name)."""
     found = set()
     is_package = path.name == "__init__.py"
     for node in ast.walk(ast.parse(path.read_bytes(), filename=str(path))):
@@ -78,9 +82,7 @@ def _imports(path: Path, name: str, modules: Mapping[str, Path]) -> set[str]:
                 anchor = anchor[: len(anchor) - node.level + (1 if is_package else 0)]
                 base = ".".join([*anchor, base] if base else anchor)
             targets = [base] + [f"{base}.{alias.name}" for alias in node.names]
-        for target in targets:
-            parts = target.split(".")
-            found.update(".".join(parts[:i]) for i in range(1, len(parts) + 1))
+        found.update(targets)
     return {m for m in found if m in modules}
 
 
@@ -109,8 +111,7 @@ def kernel_sources(roots: Mapping[str, Path]) -> dict[str, Path]:
         if name in closure:
             continue
         closure.add(name)
-        parents = {".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)}
-        todo.extend((_imports(modules[name], name, modules) | parents) & modules.keys())
+        todo.extend(_imports(modules[name], name, modules))
     return {m: modules[m] for m in sorted(closure)}
 
 
