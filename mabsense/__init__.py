@@ -11,6 +11,8 @@ The workflow (values are in nats)::
     decision.action, decision.value, decision.tree                # networkx DiGraph
     belief = mabsense.update(problem, belief, decision.action, z=1)
     exact = mabsense.solve(spec.to_momdp(), horizon=3)            # exact V*, optimal set
+    mission = mabsense.simulate(mabsense.RTBSS(), problem, steps=20, horizon=3, rng=7)
+    mission.discounted_reward, mission.entropy, mission.step(0)   # closed loop, nats
 
 Subpackages: ``mabsense.reference`` (the exact oracle), ``mabsense.fast`` (float64
 and numba planners, experiments).  Names are loaded on first use.
@@ -40,6 +42,11 @@ _EXPORTS = {
     "RTBSS": "mabsense.fast.search.planners",
     "POMCP": "mabsense.fast.search.planners",
     "warm_up": "mabsense.fast.search.planners",
+    # the closed loop
+    "simulate": "mabsense.fast.simulate.loop",
+    "Trajectory": "mabsense.fast.simulate.loop",
+    "Greedy": "mabsense.fast.simulate.baselines",
+    "Random": "mabsense.fast.simulate.baselines",
     # exact values
     "solve": "mabsense.reference.value_iteration",
     "bounds": "mabsense.reference.relaxations",

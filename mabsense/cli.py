@@ -5,6 +5,7 @@
 | ``exact``, ``theory`` | ``mabsense.reference.cli`` |
 | ``plan`` | ``mabsense.fast.search.cli`` |
 | ``reproduce``, ``report``, ``bench`` | ``mabsense.fast.experiments.cli`` |
+| ``simulate`` | ``mabsense.fast.simulate.cli`` |
 
 This module only builds the parser from those modules' ``register`` functions and
 maps errors to exit codes: bad input (a malformed problem file, a bad option, an
@@ -27,6 +28,7 @@ COMMAND_MODULES = (
     "mabsense.reference.cli",
     "mabsense.fast.search.cli",
     "mabsense.fast.experiments.cli",
+    "mabsense.fast.simulate.cli",
 )
 
 

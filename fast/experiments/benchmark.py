@@ -27,6 +27,8 @@ them alike), with Python's garbage collector off during the timed loop (as
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
   at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
+* ``loop``: the closed loop's own cost per step, planning excluded; target <= 20 us
+  (fast/simulate/bench.py).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
+from mabsense.fast.simulate.bench import bench_loop
 
 __all__ = ["KINDS", "main", "run"]
 
@@ -217,6 +220,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
+    "loop": lambda seed, **_: bench_loop(seed),
 }
 KINDS = tuple(BENCHMARKS)
 

@@ -120,6 +120,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     folder = reports_folder(args.reports, args.full, args.results)
     for path in write_reports(records, _report_meta(meta), folder):
         print(f"wrote {path}")
+    from mabsense.fast.simulate.study import reproduce_hook  # the closed loop (issue 14)
+
+    print(f"wrote {reproduce_hook(args, folder, workers=args.workers, scheduler=args.scheduler)}")
     return 0
 
 
@@ -142,6 +145,10 @@ def cmd_report(args: argparse.Namespace) -> int:
         store.close()
     folder = reports_folder(args.reports, bool(meta.get("full")), args.results)
     for p in write_reports(records, _report_meta(meta), folder):
+        print(f"wrote {p}")
+    from mabsense.fast.simulate.study import report_hook  # the closed loop (issue 14)
+
+    for p in report_hook(args.results, folder):
         print(f"wrote {p}")
     return 0
 
@@ -182,6 +189,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder of the reports (default: reports with --full, else RESULTS/reports)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--episodes", type=positive_int, help="closed-loop episodes (20, --full 100)")
     p.set_defaults(run=cmd_reproduce)
 
     p = sub.add_parser("report", help="rewrite the reports from stored results alone")

@@ -1,0 +1,251 @@
+"""The closed-loop subcommand: ``mabsense simulate``.
+
+    mabsense simulate PROBLEM.json --planner rtbss --horizon 6 --steps 50 --episodes 20
+    mabsense simulate PROBLEM.json --compare rtbss,pomcp,greedy,random -T 6 --episodes 100 \
+        --report closed.md --gif episode.gif --workers 2
+
+Every option is checked before the store is opened, so a bad option (steps < 1,
+an unknown planner, a GIF or report path that cannot be written, a problem file
+that does not parse) prints one line and exits with code 2 with the stored
+episodes untouched.  Episodes go to ``RESULTS/simulate.sqlite`` as they finish
+(module ``episodes``); a rerun of the same command computes only the missing ones.
+Ctrl-C stops the run and keeps what is stored (exit code 130).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from mabsense.options import UsageError, positive_int
+
+if TYPE_CHECKING:
+    from mabsense.reference.domains import Monitoring
+
+__all__ = ["PLANNERS", "register"]
+
+#: ``--planner`` / ``--compare`` names: the fast planners and the two baselines.
+PLANNERS = ("exhaustive", "rtbss", "pomcp", "greedy", "random")
+#: The exit code after Ctrl-C (128 + SIGINT), the shell's convention.
+EXIT_INTERRUPTED = 130
+#: Refuse exhaustive search above this many belief nodes per decision (default).
+DEFAULT_MAX_NODES = 10**8
+
+
+def _names(args: argparse.Namespace) -> list[str]:
+    if (args.planner is None) == (args.compare is None):
+        raise UsageError("give exactly one of --planner and --compare")
+    names = [args.planner] if args.planner else [n.strip() for n in args.compare.split(",")]
+    for name in names:
+        if name not in PLANNERS:
+            raise UsageError(
+                f"--compare: unknown planner {name!r}; expected any of {', '.join(PLANNERS)}"
+            )
+    if len(set(names)) != len(names):
+        raise UsageError(f"--compare: a planner is named twice in {args.compare!r}")
+    return names
+
+
+def _settings(names: list[str], args: argparse.Namespace) -> list[object]:
+    """The settings of each named planner, with the planner options applied."""
+    from mabsense.fast.search.cli import DEFAULT_BOUND
+    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive
+    from mabsense.fast.simulate.baselines import Greedy, Random
+
+    if args.bound is not None and "rtbss" not in names:
+        raise UsageError("--bound applies to rtbss, which is not simulated")
+    if (args.sims is not None or args.rollout is not None) and "pomcp" not in names:
+        raise UsageError("--sims and --rollout apply to pomcp, which is not simulated")
+    build = {
+        "exhaustive": Exhaustive,
+        "rtbss": lambda: RTBSS(bound=args.bound or DEFAULT_BOUND),
+        "pomcp": lambda: POMCP(simulations=args.sims or 1000, rollout=args.rollout or "random"),
+        "greedy": Greedy,
+        "random": Random,
+    }
+    try:
+        return [build[name]() for name in names]
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+
+
+def _writable(text: str | None, suffix: str, option: str) -> Path | None:
+    """A path that can be written, ending in ``suffix``; checked by opening it (and
+    removing it again if it did not exist)."""
+    if text is None:
+        return None
+    path = Path(text)
+    if path.suffix.lower() != suffix:
+        raise UsageError(f"{option}: {text} must end in {suffix}")
+    existed = path.exists()
+    try:
+        with open(path, "ab"):
+            pass
+    except OSError as error:
+        raise UsageError(f"{option}: cannot write {text} ({error.strerror or error})") from None
+    if not existed:
+        path.unlink()
+    return path
+
+
+def _check_tree(spec: Monitoring, settings: list[object], horizon: int, limit: int) -> None:
+    from mabsense.fast.search.planners import Exhaustive
+    from mabsense.reference.limits import belief_tree_size
+
+    if not any(isinstance(s, Exhaustive) for s in settings):
+        return
+    size = max(belief_tree_size(x, spec.actions, 2, horizon) for x in range(spec.cells))
+    if size > limit:
+        raise UsageError(
+            f"--horizon: about {size:.3g} belief nodes per exhaustive decision at horizon "
+            f"{horizon} (limit {limit:.3g}; raise it with --max-nodes, or use rtbss/pomcp)"
+        )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``mabsense simulate``: closed-loop episodes, stored, summarised, reported."""
+    from mabsense.fast.experiments.cli import portable_command
+    from mabsense.reference.problem_file import load
+
+    names = _names(args)
+    settings = _settings(names, args)
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    gif = _writable(args.gif, ".gif", "--gif")
+    report = _writable(args.report, ".md", "--report")
+    spec = load(args.problem)
+    if gif is not None and spec.grid is None:
+        raise UsageError("--gif: the problem is a graph, not a grid; there is no map to draw")
+    _check_tree(spec, settings, args.horizon, args.max_nodes)
+    meta = {
+        "command": portable_command("mabsense simulate", args.argv),
+        "problem": Path(args.problem).name,
+        "steps": args.steps,
+        "episodes": args.episodes,
+        "seed": args.seed,
+    }
+    records = _run(spec, settings, args, meta)
+    if args.json:
+        json.dump(_json(records), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        _print_summary(records)
+    if gif is not None:
+        from mabsense.fast.simulate.animation import write_gif
+
+        first = [r for r in records if r["instance"] == 0]
+        print(f"wrote {write_gif(first, spec.grid, gif)}", file=sys.stderr)
+    if report is not None:
+        from mabsense.fast.simulate.report import write_report
+
+        print(f"wrote {write_report(records, meta, report)}", file=sys.stderr)
+    return 0
+
+
+def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, meta: dict) -> list:
+    from mabsense.fast.experiments.store import ResultStore
+    from mabsense.fast.simulate import episodes as ep
+    from mabsense.reference.theory.report import git_revision
+
+    config = ep.config_key("simulate", ep.problem_digest(spec), args.steps, args.seed)
+    source = ep.SpecSource(spec)
+    planners = tuple((s, args.horizon) for s in settings)
+    jobs = [
+        ep.EpisodeJob(config, e, ep.episode_seed(args.seed, e), source, args.steps, planners)
+        for e in range(args.episodes)
+    ]
+    store = ResultStore(Path(args.results) / "simulate.sqlite")
+    try:
+        todo = [job for job in jobs if not ep.job_done(store, job)]
+        print(
+            f"{len(jobs) - len(todo)} of {len(jobs)} episodes already stored in {store.path}",
+            file=sys.stderr,
+        )
+        store.set_meta({config: {**meta, "revision": git_revision()}})
+        try:
+            ep.run_jobs(
+                todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
+            )
+        except KeyboardInterrupt:
+            done = sum(ep.job_done(store, job) for job in jobs)
+            print(
+                f"interrupted: {done} of {len(jobs)} episodes are stored in {store.path}; "
+                "rerun the command to resume",
+                file=sys.stderr,
+            )
+            raise SystemExit(EXIT_INTERRUPTED) from None
+        records = ep.select(store.records(), jobs)
+        meta["revision"] = store.meta()[config]["revision"]
+    finally:
+        store.close()
+    order = {task.planners[0]: i for i, task in enumerate(jobs[0].tasks())}
+    return sorted(records, key=lambda r: (order[r["planner"]], r["instance"]))
+
+
+def _json(records: list[dict]) -> dict:
+    from mabsense.fast.simulate.episodes import episode_json
+    from mabsense.fast.simulate.summary import summary
+
+    keys = ("discounted_reward", "final_entropy", "seconds_per_step")
+    return {
+        "episodes": [episode_json(r) for r in records],
+        "summary": {
+            entry["planner"]: {
+                "horizon": entry["horizon"],
+                "episodes": entry["episodes"],
+                **{k: entry[k] for k in keys},
+            }
+            for entry in summary(records).values()
+        },
+    }
+
+
+def _print_summary(records: list[dict]) -> None:
+    from mabsense.fast.simulate.report import BASELINE, paired_table, summary_table
+    from mabsense.fast.simulate.summary import by_planner
+
+    print("\n".join(summary_table(records)))
+    if BASELINE in by_planner(records) and len(by_planner(records)) > 1:
+        print("paired differences against greedy (episode by episode):")
+        print("\n".join(paired_table(records)))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``simulate`` to the ``mabsense`` parser."""
+    from mabsense.fast.search.cli import BOUNDS, DEFAULT_BOUND
+
+    p = sub.add_parser(
+        "simulate",
+        help="closed-loop episodes against a hidden truth; compare planners",
+        description="Run planners in closed loop against a truth drawn from the prior "
+        "(rewards and entropies in nats).",
+    )
+    p.add_argument("problem", help="a JSON problem file")
+    p.add_argument("--planner", help=f"one of {', '.join(PLANNERS)}")
+    p.add_argument(
+        "--compare", metavar="LIST", help="comma-separated planners, e.g. rtbss,pomcp,greedy,random"
+    )
+    p.add_argument("--horizon", "-T", type=positive_int, required=True, help="look-ahead T >= 1")
+    p.add_argument("--steps", type=positive_int, default=50, help="steps per episode (50)")
+    p.add_argument("--episodes", type=positive_int, default=1, help="episodes (1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episodes, >= 0 (0)")
+    p.add_argument("--bound", choices=BOUNDS, help=f"RTBSS upper bound (default {DEFAULT_BOUND})")
+    p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
+    p.add_argument("--rollout", choices=("random", "greedy"), help="POMCP rollout (random)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--gif", metavar="FILE.gif", help="animate episode 0 (grid problems)")
+    p.add_argument("--report", metavar="FILE.md", help="write a markdown report with figures")
+    p.add_argument("--workers", type=positive_int, default=1, help="local processes (1)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
+    p.add_argument("--results", default="results", help="folder of the store (results)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--max-nodes",
+        type=positive_int,
+        default=DEFAULT_MAX_NODES,
+        help=f"refuse exhaustive decisions above this many belief nodes ({DEFAULT_MAX_NODES:.0e})",
+    )
+    p.set_defaults(run=cmd_simulate)
