@@ -202,3 +202,28 @@ def test_gif_and_report(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     argv = ["simulate", str(graph), "--planner", "greedy", "-T", "1", "--gif", str(gif)]
     assert main([*argv, "--results", str(tmp_path / "r")]) == 2
     assert "--gif: the problem is a graph" in capsys.readouterr().err
+
+
+def test_ctrl_c_keeps_the_stored_episodes(
+    tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    results = tmp_path / "r"
+    argv = ["simulate", PROBLEM, "--planner", "greedy", "-T", "1", "--steps", "2", "--quiet"]
+    argv += ["--episodes", "5", "--results", str(results)]
+    real = ep.run_episode
+
+    def interrupted(job: ep.EpisodeJob) -> list[dict]:
+        if job.episode == 3:
+            raise KeyboardInterrupt
+        return real(job)
+
+    monkeypatch.setattr(ep, "run_episode", interrupted)
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 130
+    assert "3 of 5 episodes are stored" in capsys.readouterr().err
+    assert len(stored(results)) == 3
+    monkeypatch.setattr(ep, "run_episode", real)
+    assert main(argv) == 0
+    assert "3 of 5 episodes already stored" in capsys.readouterr().err
+    assert len(stored(results)) == 5

@@ -189,7 +189,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder of the reports (default: reports with --full, else RESULTS/reports)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--episodes", type=positive_int, help="closed-loop episodes (20, --full 100)")
+    p.add_argument(
+        "--episodes", type=positive_int, help="closed-loop episodes per case (20, --full 100)"
+    )
     p.set_defaults(run=cmd_reproduce)
 
     p = sub.add_parser("report", help="rewrite the reports from stored results alone")

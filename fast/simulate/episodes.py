@@ -223,24 +223,10 @@ def select(records: list[dict], jobs: Sequence[EpisodeJob]) -> list[dict]:
 
 def warm(planners: Sequence[tuple[object, int]]) -> None:
     """Compile (or load from numba's cache) what these planners and the loop call."""
-    from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.planners import PLANNER_TYPES, warm_up
-    from mabsense.fast.simulate.loop import simulate
+    from mabsense.fast.simulate.loop import warm as warm_one
 
-    problem = FactoredProblem(  # two cells, Case 2 shape: every argument type at no cost
-        prior=[0.3, 0.6],
-        sensed=[[0.1, 0.9], [0.2, 0.8]],
-        rest=[[0.1, 0.9], [0.2, 0.8]],
-        q_minus=0.05,
-        q_plus=0.05,
-        gamma=0.95,
-        actions=[[0, 1], [0, 1]],
-        x0=0,
-    )
     for settings, _ in planners:
-        if isinstance(settings, PLANNER_TYPES):
-            warm_up(settings)
-        simulate(settings, problem, steps=2, horizon=2, rng=0)
+        warm_one(settings)
 
 
 def run_jobs(

@@ -42,6 +42,7 @@ planner while the mission's reward is discounted from t = 0.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -57,7 +58,15 @@ from mabsense.reference.value_iteration import check_horizon
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-__all__ = ["STEP_KEYS", "Trajectory", "belief_entropy", "check_steps", "simulate", "streams"]
+__all__ = [
+    "STEP_KEYS",
+    "Trajectory",
+    "belief_entropy",
+    "check_steps",
+    "simulate",
+    "streams",
+    "warm",
+]
 
 #: The keys of one step's object in ``mabsense simulate --json`` (issue 14).
 STEP_KEYS = ("step", "x", "action", "z", "reward", "entropy", "belief", "truth", "seconds")
@@ -82,6 +91,45 @@ def streams(
     except (TypeError, ValueError) as error:
         raise ValueError(f"rng: cannot spawn independent streams from it ({error})") from None
     return truth, observations, planner
+
+
+#: The settings whose kernels this process has compiled or loaded (:func:`warm`).
+_WARMED: set[object] = set()
+
+
+def warm(settings: object) -> float:
+    """Compile (or load from numba's cache) the kernels of ``settings`` and of the loop,
+    once per process and settings; returns the seconds spent (0 when already done).
+
+    Planners of ``plan`` go through ``fast.search.planners.warm_up``; the baselines
+    decide once on a two-cell problem.  So no step's ``seconds`` includes the JIT.
+    """
+    try:
+        if settings in _WARMED:
+            return 0.0
+    except TypeError:  # unhashable settings: warm every time
+        pass
+    from mabsense.fast.search.planners import PLANNER_TYPES, warm_up
+
+    start = time.perf_counter()
+    if isinstance(settings, PLANNER_TYPES):
+        warm_up(settings)
+    tiny = FactoredProblem(
+        prior=[0.3, 0.6],
+        sensed=[[0.1, 0.9], [0.2, 0.8]],
+        rest=[[0.1, 0.9], [0.2, 0.8]],
+        q_minus=0.05,
+        q_plus=0.05,
+        gamma=0.95,
+        actions=[[0, 1], [0, 1]],
+        x0=0,
+    )
+    decide(settings, tiny, tiny.initial_belief(), 2, np.random.default_rng(0))
+    sensing_information(0.5, 0.05, 0.05, 0.2, 0.2)
+    _posterior(0.5, 1, _likelihoods(0.5, 0.05, 0.05)[1], 0.05, 0.05)
+    with contextlib.suppress(TypeError):
+        _WARMED.add(settings)
+    return time.perf_counter() - start
 
 
 def check_steps(steps: object) -> int:
@@ -140,8 +188,11 @@ class Trajectory:
         seconds: (N,) the planner's search time per step (its Decision's ``seconds``).
         belief_nodes, action_nodes: (N,) the planner's node counts per step.
         planner_seconds: wall time spent in the planner calls (with their overhead).
-        loop_seconds: the rest of ``simulate``'s wall time (drawing the truth and the
+        loop_seconds: the rest of the loop's wall time (drawing the truth and the
             observations, the updates, recording), i.e. the loop's own cost.
+        warmup_seconds: what ``simulate`` spent first compiling the planner's numba
+            kernels or loading them from the cache (:func:`warm`; 0 when this process
+            had done so already), counted in none of the figures above.
     """
 
     planner: str
@@ -163,6 +214,7 @@ class Trajectory:
     action_nodes: np.ndarray
     planner_seconds: float
     loop_seconds: float
+    warmup_seconds: float
 
     @property
     def steps(self) -> int:
@@ -227,13 +279,14 @@ def simulate(
     that is not a FactoredProblem, a bad ``rng``, or a planner that answers an
     action outside A(x).
     """
-    start = time.perf_counter()
     check_settings(settings)
     if not isinstance(problem, FactoredProblem):
         raise ValueError(f"problem: expected a FactoredProblem, got {type(problem).__name__}")
     steps = check_steps(steps)
     check_horizon(horizon)
     truth_rng, observation_rng, planner_rng = streams(rng)
+    warmup_seconds = warm(settings)
+    start = time.perf_counter()
     m = problem.cells
     initial_truth = truth_rng.random(m) < problem.prior
     u = truth_rng.random((steps, m))
@@ -318,4 +371,5 @@ def simulate(
         action_nodes=_readonly(action_nodes),
         planner_seconds=in_planner,
         loop_seconds=max(wall - in_planner, 0.0),
+        warmup_seconds=warmup_seconds,
     )

@@ -158,13 +158,15 @@ def run_study(
 def reproduce_hook(
     args: argparse.Namespace, folder: Path, *, workers: int, scheduler: str | None
 ) -> Path:
-    """The study of a ``mabsense reproduce`` run (its --full, --case, --seed, --episodes,
-    --results, --quiet), reported to ``folder``."""
+    """The study of a ``mabsense reproduce`` run (its --full, --case, --seed, --results,
+    --quiet), reported to ``folder``: --episodes episodes per case, else the study's
+    default (20, --full 100) or --beliefs if that is smaller."""
     from mabsense.fast.experiments.cli import portable_command
 
-    study = Study.make(
-        full=args.full, case=args.case, seed=args.seed, episodes=getattr(args, "episodes", None)
-    )
+    episodes = getattr(args, "episodes", None)
+    if episodes is None and args.beliefs is not None:  # a smaller run, a smaller study
+        episodes = min(args.beliefs, Study.make(full=args.full).episodes)
+    study = Study.make(full=args.full, case=args.case, seed=args.seed, episodes=episodes)
     return run_study(
         study,
         args.results,
@@ -281,9 +283,12 @@ def run_time(records: list[dict]) -> list[str]:
     )
     return [
         "Search time summed over every step of the study (the wall time adds the "
-        "instances' set-up and storage), and the loop's own cost per step (truth, "
-        "observation, update, recording; median over the episodes; on a loaded machine "
-        "it is noisy, `mabsense bench --fast loop` measures it apart).",
+        "instances' set-up and storage), and the loop's own wall time per step (truth, "
+        "observation, update, recording; median over the episodes). The loop's figure "
+        "grows with the planner beside it: on a shared machine preemption adds to any wall "
+        "time, and its CPU time grows too, which we attribute to the caches a long search "
+        "leaves cold for the loop's numpy steps. `mabsense bench --fast loop` measures the "
+        "loop itself, beside a cheap planner.",
         "",
         table,
         "",
