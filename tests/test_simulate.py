@@ -218,3 +218,48 @@ def test_planner_labels() -> None:
     assert planner_label(POMCP(100, rollout="greedy")) == "pomcp-100-rollout=greedy"
     assert planner_label(Exhaustive()) == "exhaustive"
     assert planner_label(Greedy()) == "greedy"
+
+
+def test_the_truth_moves_by_w_for_the_sensed_cell_and_r_for_the_others() -> None:
+    """Eq. (11): frequencies of 0 -> 1 and 1 -> 1 moves over 20000 steps, sensed cells
+    against w = (0.3, 0.9) and the others against r = (0.1, 0.6), inside 99.9% Wilson
+    intervals; and y_0 ~ the prior."""
+    problem = FactoredProblem(
+        prior=[0.2, 0.5, 0.9],
+        sensed=[[0.3, 0.9]] * 3,
+        rest=[[0.1, 0.6]] * 3,
+        q_minus=0.05,
+        q_plus=0.05,
+        gamma=0.95,
+        actions=[[0, 1, -1], [0, 1, 2], [1, 2, -1]],
+        x0=1,
+    )
+    traj = simulate(Random(), problem, steps=20_000, horizon=1, rng=6)
+    before = np.vstack([traj.initial_truth, traj.truth[:-1]])
+    sensed = np.zeros_like(before, dtype=bool)
+    sensed[np.arange(traj.steps), traj.action] = True
+    for mask, (p01, p11) in ((sensed, (0.3, 0.9)), (~sensed, (0.1, 0.6))):
+        for start, p in ((0, p01), (1, p11)):
+            cells = mask & (before == start)
+            n, ones = int(cells.sum()), int(traj.truth[cells].sum())
+            lo, hi = wilson_interval(ones, n, z=3.2905)
+            assert n > 1000 and lo <= p <= hi, (start, p, ones, n)
+    initial = np.array(
+        [simulate(Random(), problem, steps=1, horizon=1, rng=s).initial_truth for s in range(3000)]
+    )
+    for i, p in enumerate(problem.prior):
+        lo, hi = wilson_interval(int(initial[:, i].sum()), 3000, z=3.2905)
+        assert lo <= p <= hi
+
+
+@pytest.mark.parametrize("settings", [Exhaustive(), RTBSS(), Greedy()], ids=planner_label)
+def test_each_step_is_the_planners_decision_at_the_recorded_belief(settings: object) -> None:
+    """Receding horizon: step t's action is plan(settings, b_t, T) with the full T."""
+    problem = problem_of("3x2-case1")
+    traj = simulate(settings, problem, steps=10, horizon=3, rng=1)
+    for t in range(traj.steps):
+        b = belief_before(traj, t)
+        if isinstance(settings, Greedy):
+            assert traj.action[t] == greedy_action(problem, b)
+        else:
+            assert traj.action[t] == planners.plan(settings, problem, b, 3).action

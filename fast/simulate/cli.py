@@ -164,7 +164,8 @@ def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, met
             f"{len(jobs) - len(todo)} of {len(jobs)} episodes already stored in {store.path}",
             file=sys.stderr,
         )
-        store.set_meta({config: {**meta, "revision": git_revision()}})
+        meta["revision"] = git_revision()
+        store.set_meta({config: meta})
         try:
             ep.run_jobs(
                 todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
@@ -178,7 +179,6 @@ def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, met
             )
             raise SystemExit(EXIT_INTERRUPTED) from None
         records = ep.select(store.records(), jobs)
-        meta["revision"] = store.meta()[config]["revision"]
     finally:
         store.close()
     order = {task.planners[0]: i for i, task in enumerate(jobs[0].tasks())}

@@ -52,10 +52,12 @@ __all__ = [
     "episode_json",
     "episode_seed",
     "job_done",
+    "problem_digest",
     "record",
     "run_episode",
     "run_jobs",
     "select",
+    "settings_data",
     "warm",
 ]
 

@@ -29,15 +29,20 @@ the actions: cell i moves to 1 at step t iff u[t, i] < P(y'_i = 1 | y_i) under t
 chain the action selects, and z_t is wrong iff v[t] < q(y'_a) (q_minus when
 y'_a = 0, q_plus when 1).  So two planners run with equal generators (e.g.
 ``default_rng(seed)`` each) face the same initial truth, the same uniforms and
-the same sensor errors: common random numbers.  Where r_i = w_i (Case 2) the
+the same sensor errors (the same error steps whatever they sense when q_minus =
+q_plus): common random numbers.  Where r_i = w_i (Case 2) the
 truth trajectory is then identical whatever the actions; in Case 1 an unsensed
 cell never moves (u < 1 and u < 0 decide it), and the sensed cell uses the
 shared uniform of its step.  Tested in tests/test_simulate.py.
 
 Reading.  The paper evaluates single decisions; this closed loop is our reading of
-how its planners are used: receding horizon with the full T at every step (the
-mission is longer than T), the discount restarting at each decision inside the
-planner while the mission's reward is discounted from t = 0.
+how its planners are used: the truth is drawn from the prior (the initial belief is
+the right distribution, and the planner sees nothing of the truth but z); receding
+horizon with the full T at every step (the mission is longer than T;
+tests/test_simulate.py::test_each_step_is_the_planners_decision_at_the_recorded_belief);
+the discount restarting at each decision inside the planner while the mission's
+reward is discounted from t = 0; and the recorded reward is the expected R(b_t, a_t)
+the planners maximise, not the realised entropy change of the sampled z.
 """
 
 from __future__ import annotations
