@@ -30,6 +30,8 @@ them alike), with Python's garbage collector off during the timed loop (as
 * ``cli``: the ``seconds`` that ``mabsense plan`` reports for RTBSS at T = 6 on a
   6 x 6 problem file against the same search timed warm in-process (target <= 2x),
   and the CLI's ``warmup_seconds`` (numba cache load) apart.
+* ``loop``: the closed loop's own cost per step, planning excluded; target <= 20 us
+  (fast/simulate/bench.py).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
+from mabsense.fast.simulate.bench import bench_loop
 
 __all__ = ["KINDS", "main", "run"]
 
@@ -265,6 +268,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
     "cli": lambda **_: bench_cli(),
+    "loop": lambda seed, **_: bench_loop(seed),
 }
 KINDS = tuple(BENCHMARKS)
 
