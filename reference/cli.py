@@ -17,6 +17,8 @@ __all__ = ["register"]
 
 
 def _exact_json(value: object) -> dict:
+    if value is None:  # a value the factored mode skipped (its tree is above --max-nodes)
+        return {"exact": None, "float": None}
     return {"exact": str(value), "float": float(value)}
 
 
@@ -42,14 +44,23 @@ def cmd_exact(args: argparse.Namespace) -> int:
     from mabsense.reference.relaxations import bounds
 
     spec = load(args.problem)
-    problem = spec.to_momdp()
-    size = exact_tree_size(problem, args.horizon)
-    if size > args.max_nodes:
-        raise UsageError(
-            f"instance too large for the exact reference: about {size} belief nodes "
-            f"at horizon {args.horizon} (limit {args.max_nodes}; raise it with --max-nodes)"
-        )
-    result = bounds(problem, horizon=args.horizon)
+    if args.joint:
+        problem = spec.to_momdp()
+        size = exact_tree_size(problem, args.horizon)
+        if size > args.max_nodes:
+            raise UsageError(
+                f"instance too large for the exact reference: about {size} belief nodes "
+                f"at horizon {args.horizon} (limit {args.max_nodes}; raise it with --max-nodes)"
+            )
+        result = bounds(problem, horizon=args.horizon)
+        skipped: dict[str, str] = {}
+    else:  # every monitoring problem is factored (reference/factored/command.py)
+        from mabsense.reference.factored.command import factored_bounds
+
+        result = factored_bounds(spec, args.horizon, args.max_nodes)
+        skipped = result.skipped
+    for name, reason in skipped.items():
+        print(f"mabsense exact: {name} {reason}; raise --max-nodes to compute it", file=sys.stderr)
     values = result.values()
     inequalities = result.inequalities()
     lagrangian = _lagrangian(spec, args.horizon) if args.lagrangian else {}
@@ -64,6 +75,10 @@ def cmd_exact(args: argparse.Namespace) -> int:
         out["k"] = result.k
         out["q_values"] = {str(a): _exact_json(q) for a, q in result.q_values.items()}
         out["inequalities"] = inequalities
+        out["mode"] = "joint" if args.joint else "factored"
+        if not args.joint:
+            out["estimated_nodes"] = result.estimated_nodes
+            out["skipped"] = skipped
         if lagrangian:
             out["lagrangian_lambda"] = {n: str(m.lam) for n, m in lagrangian.items()}
         json.dump(out, sys.stdout, indent=2)
@@ -71,15 +86,20 @@ def cmd_exact(args: argparse.Namespace) -> int:
         return 0
     from tabulate import tabulate
 
-    rows = [(name, f"{float(v):.12f}", f"{v.bits():.12f}") for name, v in values.items()]
+    rows = [
+        (name, "not computed", "-") if v is None else (name, f"{float(v):.12f}", f"{v.bits():.12f}")
+        for name, v in values.items()
+    ]
+    mode = "joint" if args.joint else "factored"
     print(
         f"{args.problem}: horizon T={args.horizon}, k={result.k} (k = T - 1), start cell {spec.x0}"
+        f", {mode} mode"
     )
     print(tabulate(rows, headers=["value", "nats", "bits"], disable_numparse=True))
     print()
-    print("exact values (nats; exact in Q + span{ln p}):")
+    print("exact values (nats; exact in Q + span{ln b}, b over a coprime basis):")
     for name, v in values.items():
-        print(f"  {name} = {v}")
+        print(f"  {name} = {'not computed: ' + skipped[name] if v is None else v}")
     print()
     print(f"optimal actions: {list(result.optimal_actions)}")
     print(f"greedy action:   {result.greedy_action}")
@@ -88,7 +108,8 @@ def cmd_exact(args: argparse.Namespace) -> int:
         print(f"{name}: minimum over lambda at lambda = {minimum.lam}")
     if lagrangian:
         print()
-    checks = [(claim, "holds" if ok else "FAILS") for claim, ok in inequalities.items()]
+    verdict = {True: "holds", False: "FAILS", None: "not decided (a value not computed)"}
+    checks = [(claim, verdict[ok]) for claim, ok in inequalities.items()]
     print(tabulate(checks, headers=["(in)equality", "on this instance"]))
     return 0
 
@@ -119,7 +140,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--max-nodes",
         type=positive_int,
         default=200_000,
-        help="refuse instances whose estimated belief trees exceed this (default 200000)",
+        help="refuse an instance whose estimated tree of V* exceeds this; in factored mode, "
+        "skip a relaxation's V* whose tree does (default 200000)",
+    )
+    p.add_argument(
+        "--joint",
+        action="store_true",
+        help="use the joint reference (at most 12 cells) instead of the factored mode",
     )
     p.add_argument(
         "--lagrangian",

@@ -2,22 +2,71 @@
 
 An *information number* is an exact real of the form
 
-    q_0 + sum_p c_p * ln p        (p prime, q_0 and every c_p rational)
+    q_0 + sum_b c_b * ln b        (q_0 and every c_b rational)
 
-that is, an element of Q + span_Q{ln p : p prime}.  Entropies and mutual
-informations of rational distributions (eq. 2 of the paper) live in this set:
-ln(n/d) is written through the prime factorisations of n and d (sympy), so
-the representation is canonical and equality is equality of coefficients.
+over a *coprime basis*: the integers b > 1 are pairwise coprime and none is a
+perfect power.  Entropies and mutual informations of rational distributions
+(eq. 2 of the paper) live in this set: ln(n/d) = ln n - ln d, and n and d are
+written over the basis.
 
-Certified sign.  The logarithms of the primes are linearly independent over
-Q (unique factorisation), and q_0 + sum c_p ln p with some c_p != 0 is never
-0: otherwise e^{q_0} = prod p^{-c_p} would be algebraic, but e^q is
-transcendental for rational q != 0 (Lindemann) and the product is != 1 for
-q_0 = 0 (unique factorisation).  So a number whose log coefficients are not
-all zero has a non-zero value, and evaluating it in rigorous interval
-arithmetic (mpmath's ``iv``) with the working precision doubled until the
-interval excludes 0 terminates.  Exact zero is recognised from the
-coefficients.  Checked by tests/test_exact.py (``test_sign_*``).
+The basis (:class:`CoprimeBasis`, one per process, :data:`BASIS`).  Every
+integer n that enters (through :func:`ln` or the constructor) is split into its
+part over the primes below :data:`SMALL_PRIME_BOUND` (found by one gcd with their
+product, then trial division of that gcd) and a cofactor m with no such prime
+factor.  No factoring beyond that: m is refined against the large elements
+already in the basis by gcds only.  If m shares a factor with elements e_1,
+..., e_r, the set {e_1, ..., e_r, m} is replaced by its gcd-free refinement
+(repeatedly replace a pair x, y with g = gcd(x, y) > 1 by x/g, g, y/g; the
+product xy drops to xy/g, so this ends, and what is left is pairwise coprime
+and generates every number it started from), each piece that is a perfect
+power r^k is replaced by r, and each e_i that was split is *retired*: it is
+recorded with its expression over the new elements, and every number that
+still uses it is rewritten on its next use (the value does not change).  So
+small integers are still written over primes (ln(9/4) = 2 ln 3 - 2 ln 2), and a
+large non-smooth numerator costs a few gcds instead of a factorisation
+(sympy.factorint stalls on such numbers; tests/test_exact.py
+``test_large_non_smooth_numbers``).
+
+Why this is enough (the proof the canonical form and the signs rest on).
+(a) Independence: if b_1, ..., b_n > 1 are pairwise coprime, then ln b_1, ...,
+    ln b_n are linearly independent over Q.  Suppose sum c_i ln b_i = 0 with
+    rational c_i; multiply by a common denominator to make them integers.  Then
+    prod_{c_i > 0} b_i^{c_i} = prod_{c_j < 0} b_j^{-c_j}.  The two sides are
+    products over disjoint sets of pairwise coprime integers, so they are
+    coprime; being equal, both are 1; as every b_i > 1, no c_i is positive and
+    none is negative: all are 0.
+(b) Canonical form: by (a) a number has exactly one coefficient vector over a
+    given basis, so once two numbers are written over the current basis
+    (stale elements rewritten), they are equal iff their rational parts and
+    coefficients are equal.  The rational part alone is also unique: if
+    q_0 + L = q_0' + L' with log parts L, L', then q_0 - q_0' = L' - L, and a
+    log part that is rational is 0 by (c).
+(c) Non-zero log parts are non-zero numbers: let x = q_0 + sum c_i ln b_i with
+    some c_i != 0, and N a common denominator of the c_i.  If x = 0 then
+    e^{-N q_0} = prod b_i^{N c_i}, a rational number.  For q_0 != 0 that
+    contradicts Lindemann's theorem (e^a is transcendental for algebraic
+    a != 0); for q_0 = 0 the product is 1, which (a) forbids.  So x != 0, an
+    enclosure of x at precision P has width -> 0 as P grows, and evaluating it
+    at 64, 128, 256, ... bits until the interval excludes 0 terminates:
+    certified signs.  Exact zero is read off the coefficients (b).
+(d) Hash: equal values must hash equal even when one was written before a
+    basis refinement and one after.  The hash therefore uses invariants of the
+    value only: q_0, the least positive integer D with D * L in
+    ln(Q_{>0}) (= lcm of the coefficients' denominators, because every basis
+    element is a product of primes whose exponents have gcd 1: no perfect
+    powers), and the reduced fraction u/v = e^{D L} taken modulo the prime
+    2^61 - 1 (its numerator and denominator are the products of b^{D c_b}
+    over positive and negative c_b, coprime by construction).  A rational
+    InfoNumber hashes like its Fraction.
+Checked by tests/test_exact.py (``test_sign_*``, ``test_hash_*``,
+``test_coprime_basis_*``).
+
+Enclosures.  Every number carries an integer bracket [lo, hi] * 2^-BRACKET_BITS
+containing it, propagated through the arithmetic with floor and ceiling
+divisions (outward rounding in integers, no float anywhere).  A comparison
+whose brackets are disjoint is decided at once; otherwise the exact difference
+is evaluated from its coefficients in mpmath interval arithmetic at doubling
+precision.  The bracket only ever decides a sign it certifies.
 """
 
 from __future__ import annotations
@@ -35,11 +84,14 @@ from mpmath.ctx_iv import MPIntervalContext
 from mpmath.ctx_mp import MPContext
 
 __all__ = [
+    "BASIS",
+    "CoprimeBasis",
     "ExactValueError",
     "InfoNumber",
     "as_fraction",
     "compare",
     "entropy",
+    "linear_combination",
     "ln",
     "max_with_ties",
     "sign",
@@ -53,6 +105,15 @@ START_PRECISION = 64
 #: A sign that is still undecided at this precision is reported as an error
 #: (it cannot happen for a well-formed number; the limit guards against bugs).
 MAX_PRECISION = 1 << 16
+#: Brackets are integers in units of 2^-BRACKET_BITS.
+BRACKET_BITS = 64
+#: Primes below this are split off every integer by trial division.
+SMALL_PRIME_BOUND = 1 << 12
+#: Large basis elements are kept in buckets of this size, each with its product,
+#: so that the elements sharing a factor with a new integer are found by few gcds.
+BUCKET = 64
+#: The prime modulus of the hash of a log part (module docstring, (d)).
+HASH_MODULUS = (1 << 61) - 1
 
 #: This module's own interval and float contexts: their precision is set here
 #: only, and a user's ``mpmath.iv.prec`` / ``mpmath.mp.prec`` are never touched
@@ -106,10 +167,190 @@ def as_fraction(value: object, field: str = "value") -> Fraction:
     raise ExactValueError(field, f"expected a number, got {type(value).__name__}")
 
 
-@lru_cache(maxsize=1 << 16)
-def _factor(n: int) -> tuple[tuple[int, int], ...]:
-    """Prime factorisation of a positive integer, as sorted (prime, exponent)."""
-    return tuple(sorted(sympy.factorint(n).items()))
+# -- the coprime basis ----------------------------------------------------------
+
+Exponents = tuple[tuple[int, int], ...]
+
+
+def _power_root(n: int) -> tuple[int, int]:
+    """(r, k) with n = r^k and r not a perfect power (n > 1).
+
+    Tries prime exponents k; n has no prime factor below SMALL_PRIME_BOUND when
+    called on a large cofactor, so r >= SMALL_PRIME_BOUND and k <= log n / log bound.
+    """
+    root, power = n, 1
+    k = 2
+    while (1 << k) <= root:
+        r, exact = sympy.integer_nthroot(root, k)
+        if exact:
+            root, power = r, power * k
+            continue
+        k = int(sympy.nextprime(k))
+    return root, power
+
+
+def _refine(numbers: list[int]) -> list[int]:
+    """A gcd-free basis of ``numbers`` (integers > 1): pairwise coprime, no perfect powers.
+
+    Every input is a product of powers of the result (module docstring).
+    """
+    base: list[int] = []
+    todo = list(numbers)
+    while todo:
+        x = todo.pop()
+        if x == 1:
+            continue
+        for i, b in enumerate(base):
+            g = math.gcd(x, b)
+            if g > 1:
+                del base[i]
+                todo.extend((g, b // g, x // g))
+                break
+        else:
+            base.append(x)
+    return sorted({_power_root(b)[0] for b in base})
+
+
+def _express(n: int, base: Iterable[int]) -> Exponents:
+    """The exponents of n over a coprime ``base`` that generates it."""
+    out = []
+    for b in base:
+        k = 0
+        while n % b == 0:
+            n //= b
+            k += 1
+        if k:
+            out.append((b, k))
+    if n != 1:
+        raise ArithmeticError("internal error: the coprime basis does not generate an integer")
+    return tuple(out)
+
+
+class CoprimeBasis:
+    """A process-wide gcd-free basis of every integer written so far (module docstring).
+
+    Elements are the primes below SMALL_PRIME_BOUND and pairwise coprime
+    larger integers with no such prime factor and no perfect powers.  An element
+    split by a later integer is retired with its expression over the new ones;
+    ``epoch`` counts the refinements that retired something.
+    """
+
+    def __init__(self) -> None:
+        self.small_primes: tuple[int, ...] = tuple(sympy.primerange(2, SMALL_PRIME_BOUND))
+        self._primorial = math.prod(self.small_primes)
+        self._buckets: list[list[int]] = []
+        self._products: list[int] = []
+        self._bucket_of: dict[int, int] = {}
+        self.retired: dict[int, Exponents] = {}
+        self.epoch = 0
+        self._cache: dict[int, Exponents] = {}
+
+    @property
+    def large_elements(self) -> tuple[int, ...]:
+        """The current large elements (sorted)."""
+        return tuple(sorted(self._bucket_of))
+
+    def decompose(self, n: int) -> dict[int, int]:
+        """Exponents of the positive integer n over the current basis ({} for 1)."""
+        if n < 1:
+            raise ValueError(f"only positive integers have a decomposition, got {n}")
+        out: dict[int, int] = {}
+        g = math.gcd(n, self._primorial)
+        if g > 1:
+            for p in self.small_primes:
+                if g % p == 0:
+                    g //= p
+                    k = 0
+                    while n % p == 0:
+                        n //= p
+                        k += 1
+                    out[p] = k
+                    if g == 1:
+                        break
+        if n > 1:
+            for e, k in self._large(n):
+                out[e] = out.get(e, 0) + k
+        return out
+
+    def expand(self, element: int) -> Exponents:
+        """The current expression of an element or a retired element."""
+        parts = self.retired.get(element)
+        if parts is None:
+            return ((element, 1),)
+        out: dict[int, int] = {}
+        for e, k in parts:
+            for f, j in self.expand(e):
+                out[f] = out.get(f, 0) + k * j
+        resolved = tuple(out.items())
+        self.retired[element] = resolved  # path compression
+        return resolved
+
+    def _current(self, exponents: Exponents) -> Exponents:
+        if not any(e in self.retired for e, _ in exponents):
+            return exponents
+        out: dict[int, int] = {}
+        for e, k in exponents:
+            for f, j in self.expand(e):
+                out[f] = out.get(f, 0) + k * j
+        return tuple(out.items())
+
+    def _large(self, m: int) -> Exponents:
+        """Exponents of m > 1 (no small prime factor) over the large elements."""
+        if m in self._bucket_of:
+            return ((m, 1),)
+        cached = self._cache.get(m)
+        if cached is not None:
+            current = self._current(cached)
+            if current is not cached:
+                self._cache[m] = current
+            return current
+        hits = self._sharing(m)
+        if not hits:
+            root, power = _power_root(m)
+            self._add(root)
+            out: Exponents = ((root, power),)
+        else:
+            base = _refine([*hits, m])
+            fresh = set(base)
+            retired = False
+            for e in hits:
+                if e not in fresh:
+                    self._remove(e)
+                    self.retired[e] = _express(e, base)
+                    retired = True
+            for f in base:
+                if f not in self._bucket_of:
+                    self._add(f)
+            if retired:
+                self.epoch += 1
+            out = _express(m, base)
+        self._cache[m] = out
+        return out
+
+    def _sharing(self, m: int) -> list[int]:
+        hits = []
+        for bucket, product in zip(self._buckets, self._products, strict=True):
+            if math.gcd(m, product) > 1:
+                hits += [e for e in bucket if math.gcd(m, e) > 1]
+        return hits
+
+    def _add(self, e: int) -> None:
+        if not self._buckets or len(self._buckets[-1]) >= BUCKET:
+            self._buckets.append([])
+            self._products.append(1)
+        self._buckets[-1].append(e)
+        self._products[-1] *= e
+        self._bucket_of[e] = len(self._buckets) - 1
+
+    def _remove(self, e: int) -> None:
+        i = self._bucket_of.pop(e)
+        self._buckets[i].remove(e)
+        self._products[i] = math.prod(self._buckets[i])
+
+
+#: The basis of this process.  Numbers from another process (pickles) are
+#: rewritten over it when they are loaded (``InfoNumber.__reduce__``).
+BASIS = CoprimeBasis()
 
 
 def _exact(value: object) -> Fraction:
@@ -120,49 +361,125 @@ def _exact(value: object) -> Fraction:
     raise TypeError(f"expected an exact rational, got {type(value).__name__}")
 
 
+# -- integer brackets -----------------------------------------------------------
+
+
+def _floor_scaled(q: Fraction) -> int:
+    return (q.numerator << BRACKET_BITS) // q.denominator
+
+
+def _ceil_scaled(q: Fraction) -> int:
+    return -((-q.numerator << BRACKET_BITS) // q.denominator)
+
+
+def _scale(lo: int, hi: int, k: Fraction) -> tuple[int, int]:
+    """The bracket of k * x from the bracket [lo, hi] of x (outward rounding)."""
+    u, v = k.numerator, k.denominator
+    if u >= 0:
+        return (lo * u) // v, -((-hi * u) // v)
+    return (hi * u) // v, -((-lo * u) // v)
+
+
+def _mpf_scaled(value: tuple, ceiling: bool) -> int:
+    """floor (or ceil) of an mpf tuple's exact value times 2^BRACKET_BITS."""
+    sign_, man, exp, _ = value
+    if sign_:
+        man = -man
+    shift = exp + BRACKET_BITS
+    if shift >= 0:
+        return man << shift
+    return -((-man) >> -shift) if ceiling else man >> -shift
+
+
+@lru_cache(maxsize=1 << 16)
+def _log_bracket(n: int) -> tuple[int, int]:
+    """An integer bracket of ln n (n > 1 an integer)."""
+    with _iv_precision(BRACKET_BITS + n.bit_length().bit_length() + 16):
+        lo, hi = IV.log(IV.mpf(n))._mpi_
+    return _mpf_scaled(lo, False), _mpf_scaled(hi, True)
+
+
+# -- information numbers --------------------------------------------------------
+
+
 class InfoNumber:
-    """An exact real ``rational + sum_p logs[p] * ln p`` (p prime).
+    """An exact real ``rational + sum_b logs[b] * ln b`` over the coprime basis.
 
     Immutable and hashable.  Arithmetic with other InfoNumbers and with
     rationals (Fraction, int) stays exact; multiplication is by rationals only.
     Floats are refused: they are a view (``float(x)``), never an operand.
     Ordering is certified (see the module docstring).
 
-    Every number also carries a rigorous enclosure at START_PRECISION bits
-    (an mpmath ``iv`` interval), propagated through the arithmetic by
-    interval arithmetic.  A comparison whose difference's enclosure excludes
-    0 is decided at once; otherwise the exact difference is re-evaluated from
-    its coefficients at doubling precision.  The enclosure only ever decides a
-    sign it certifies; equality is always decided on the coefficients.
+    ``logs`` keys must be pairwise coprime integers > 1 that are not perfect
+    powers (primes, for instance); the number is stored over the process's
+    basis (:data:`BASIS`), which may split a key (6 becomes 2 and 3).
+    The stored representation of a number may be refined later (a retired
+    basis element is rewritten over its pieces); its value, ``rational``,
+    equality and hash never change.
     """
 
-    __slots__ = ("_box", "_hash", "_logs", "_rational")
+    __slots__ = ("_epoch", "_hash", "_hi", "_lo", "_logs", "_rational")
 
     _rational: Fraction
     _logs: dict[int, Fraction]
 
     def __init__(self, rational: Rational = 0, logs: Mapping[int, Rational] | None = None) -> None:
+        keys = []
+        for b in logs or {}:
+            if not isinstance(b, int) or isinstance(b, bool) or b < 2:
+                raise ValueError(f"log coefficient key {b!r} is not an integer > 1")
+            if _power_root(b)[1] > 1:
+                raise ValueError(f"log coefficient key {b} is a perfect power; write its root")
+            for other in keys:
+                if math.gcd(b, other) > 1:
+                    raise ValueError(f"log coefficient keys {other} and {b} are not coprime")
+            keys.append(b)
         items: dict[int, Fraction] = {}
-        for p, c in (logs or {}).items():
-            if not isinstance(p, int) or isinstance(p, bool) or not sympy.isprime(p):
-                raise ValueError(f"log coefficient key {p!r} is not a prime")
+        for b, c in (logs or {}).items():
             c = _exact(c)
             if c:
-                items[p] = c
+                for e, k in BASIS.decompose(b).items():
+                    items[e] = items.get(e, 0) + c * k
         self._rational = _exact(rational)
-        self._logs = items
+        self._logs = {e: c for e, c in items.items() if c}
+        self._epoch = BASIS.epoch
         self._hash: int | None = None
-        self._box = None
+        self._lo: int | None = None
+        self._hi: int | None = None
 
     @classmethod
-    def _make(cls, rational: Fraction, logs: dict[int, Fraction], box: object = None) -> InfoNumber:
-        """Internal constructor: ``logs`` has prime keys and non-zero values."""
+    def _make(
+        cls,
+        rational: Fraction,
+        logs: dict[int, Fraction],
+        bracket: tuple[int, int] | None = None,
+        epoch: int | None = None,
+    ) -> InfoNumber:
+        """Internal constructor: ``logs`` has basis keys and non-zero values."""
         self = object.__new__(cls)
         self._rational = rational
         self._logs = logs
+        self._epoch = BASIS.epoch if epoch is None else epoch
         self._hash = None
-        self._box = box
+        self._lo, self._hi = bracket if bracket is not None else (None, None)
         return self
+
+    def __reduce__(self) -> tuple:
+        # Another process has another basis: rebuild over it from plain integers.
+        return (_from_logs, (self._rational, tuple(self._current().items())))
+
+    def _current(self) -> dict[int, Fraction]:
+        """The coefficients over the current basis (retired keys rewritten)."""
+        if self._epoch != BASIS.epoch:
+            retired = BASIS.retired
+            if any(b in retired for b in self._logs):
+                out: dict[int, Fraction] = {}
+                for b, c in self._logs.items():
+                    for e, k in BASIS.expand(b):
+                        out[e] = out.get(e, 0) + c * k
+                self._logs = {e: c for e, c in out.items() if c}
+            self._epoch = BASIS.epoch
+        return self._logs
 
     # -- views ---------------------------------------------------------------
     @property
@@ -172,8 +489,12 @@ class InfoNumber:
 
     @property
     def logs(self) -> dict[int, Fraction]:
-        """The coefficients c_p of ln p, by prime (non-zero entries only)."""
-        return dict(sorted(self._logs.items()))
+        """The coefficients c_b of ln b over the current basis (non-zero entries only).
+
+        Over primes for integers whose prime factors are all below
+        SMALL_PRIME_BOUND (ln(9/4) gives {2: -2, 3: 2}).
+        """
+        return dict(sorted(self._current().items()))
 
     def is_rational(self) -> bool:
         """True when no logarithm is present (the value is then ``rational``)."""
@@ -187,23 +508,37 @@ class InfoNumber:
         """
         with _iv_precision(precision):
             total = _iv_rational(self._rational)
-            for p, c in self._logs.items():
-                total += _iv_rational(c) * _iv_log_prime(p, precision)
+            for b, c in self._logs.items():
+                total += _iv_rational(c) * _iv_log(b, precision)
             return total
+
+    def bracket(self) -> tuple[int, int]:
+        """Integers (lo, hi) with lo <= value * 2^BRACKET_BITS <= hi (a certified enclosure)."""
+        if self._lo is None:
+            lo = _floor_scaled(self._rational)
+            hi = _ceil_scaled(self._rational)
+            for b, c in self._logs.items():
+                blo, bhi = _scale(*_log_bracket(b), c)
+                lo, hi = lo + blo, hi + bhi
+            self._lo, self._hi = lo, hi
+        return self._lo, self._hi
 
     @property
     def box(self) -> mpmath.ctx_iv.ivmpf:
-        """The cached enclosure at START_PRECISION bits (see the class docstring)."""
-        if self._box is None:
-            self._box = self.enclosure()
-        return self._box
+        """An mpmath ``iv`` interval containing the value (from :meth:`bracket`)."""
+        lo, hi = self.bracket()
+        bits = max(lo.bit_length(), hi.bit_length(), START_PRECISION) + 8
+        with MP.workprec(bits), _iv_precision(bits):
+            return IV.mpf(
+                [MP.ldexp(MP.mpf(lo), -BRACKET_BITS), MP.ldexp(MP.mpf(hi), -BRACKET_BITS)]
+            )
 
     def __float__(self) -> float:
         """The nearest float (a display view; never used to decide anything)."""
         with MP.workprec(80):
             total = MP.mpf(self._rational.numerator) / self._rational.denominator
-            for p, c in self._logs.items():
-                total += MP.mpf(c.numerator) / c.denominator * MP.log(p)
+            for b, c in self._logs.items():
+                total += MP.mpf(c.numerator) / c.denominator * MP.log(b)
             return float(total)
 
     def bits(self) -> float:
@@ -212,7 +547,7 @@ class InfoNumber:
 
     def __repr__(self) -> str:
         logs = ", ".join(
-            f"{p}: Fraction({c.numerator}, {c.denominator})" for p, c in sorted(self._logs.items())
+            f"{b}: Fraction({c.numerator}, {c.denominator})" for b, c in self.logs.items()
         )
         r = self._rational
         return f"InfoNumber(Fraction({r.numerator}, {r.denominator}), {{{logs}}})"
@@ -221,13 +556,13 @@ class InfoNumber:
         terms = []
         if self._rational or not self._logs:
             terms.append(str(self._rational))
-        for p, c in sorted(self._logs.items()):
+        for b, c in self.logs.items():
             if c == 1:
-                terms.append(f"ln {p}")
+                terms.append(f"ln {b}")
             elif c == -1:
-                terms.append(f"-ln {p}")
+                terms.append(f"-ln {b}")
             else:
-                terms.append(f"{c}*ln {p}")
+                terms.append(f"{c}*ln {b}")
         return " + ".join(terms).replace("+ -", "- ")
 
     # -- arithmetic ------------------------------------------------------------
@@ -237,37 +572,39 @@ class InfoNumber:
             return other
         if isinstance(other, Fraction) or (isinstance(other, int) and not isinstance(other, bool)):
             q = Fraction(other)
-            with _iv_precision(START_PRECISION):
-                return InfoNumber._make(q, {}, _iv_rational(q))
+            return InfoNumber._make(q, {}, (_floor_scaled(q), _ceil_scaled(q)))
         return None
 
     def __add__(self, other: object) -> InfoNumber:
         o = self._coerce(other)
         if o is None:
             return NotImplemented
-        if not o._logs:
-            logs = self._logs
-        elif not self._logs:
-            logs = o._logs
+        mine, theirs = self._current(), o._current()
+        if not theirs:
+            logs = mine
+        elif not mine:
+            logs = theirs
         else:
-            logs = dict(self._logs)
-            for p, c in o._logs.items():
-                s = logs.get(p, 0) + c
+            if len(mine) < len(theirs):
+                mine, theirs = theirs, mine
+            logs = dict(mine)
+            for b, c in theirs.items():
+                s = logs.get(b, 0) + c
                 if s:
-                    logs[p] = s
+                    logs[b] = s
                 else:
-                    del logs[p]
-        box = None
-        if self._box is not None and o._box is not None:
-            with _iv_precision(START_PRECISION):
-                box = self._box + o._box
-        return InfoNumber._make(self._rational + o._rational, logs, box)
+                    del logs[b]
+        bracket = None
+        if self._lo is not None and o._lo is not None:
+            bracket = (self._lo + o._lo, self._hi + o._hi)
+        return InfoNumber._make(self._rational + o._rational, logs, bracket)
 
     __radd__ = __add__
 
     def __neg__(self) -> InfoNumber:
-        box = None if self._box is None else -self._box
-        return InfoNumber._make(-self._rational, {p: -c for p, c in self._logs.items()}, box)
+        bracket = None if self._lo is None else (-self._hi, -self._lo)
+        logs = {b: -c for b, c in self._logs.items()}
+        return InfoNumber._make(-self._rational, logs, bracket, self._epoch)
 
     def __pos__(self) -> InfoNumber:
         return self
@@ -290,11 +627,9 @@ class InfoNumber:
         k = Fraction(other)
         if not k:
             return ZERO
-        box = None
-        if self._box is not None:
-            with _iv_precision(START_PRECISION):
-                box = self._box * _iv_rational(k)
-        return InfoNumber._make(self._rational * k, {p: c * k for p, c in self._logs.items()}, box)
+        bracket = None if self._lo is None else _scale(self._lo, self._hi, k)
+        logs = {b: c * k for b, c in self._logs.items()}
+        return InfoNumber._make(self._rational * k, logs, bracket, self._epoch)
 
     __rmul__ = __mul__
 
@@ -308,16 +643,28 @@ class InfoNumber:
         o = self._coerce(other)
         if o is None:
             return NotImplemented
-        return self._rational == o._rational and self._logs == o._logs
+        return self._rational == o._rational and self._current() == o._current()
 
     def __hash__(self) -> int:
-        # Equal values hash equal: a rational InfoNumber equals its Fraction (and
-        # int), so it takes the Fraction's hash (tests/test_exact.py::test_hash_*).
+        # Equal values hash equal, before and after any basis refinement, and a
+        # rational InfoNumber hashes like its Fraction (module docstring, (d);
+        # tests/test_exact.py::test_hash_*).
         if self._hash is None:
-            if self._logs:
-                self._hash = hash((self._rational, frozenset(self._logs.items())))
-            else:
+            logs = self._current()
+            if not logs:
                 self._hash = hash(self._rational)
+            else:
+                d = math.lcm(*(c.denominator for c in logs.values()))
+                num = den = 1
+                for b, c in logs.items():
+                    e = c.numerator * (d // c.denominator)
+                    r = b % HASH_MODULUS
+                    t = pow(r, abs(e) % (HASH_MODULUS - 1), HASH_MODULUS) if r else 0
+                    if e > 0:
+                        num = num * t % HASH_MODULUS
+                    else:
+                        den = den * t % HASH_MODULUS
+                self._hash = hash((self._rational, d, num, den))
         return self._hash
 
     def __lt__(self, other: object) -> bool:
@@ -340,7 +687,48 @@ class InfoNumber:
         return sign(self)
 
 
-ZERO = InfoNumber._make(Fraction(0), {}, IV.mpf(0))
+def _from_logs(rational: Fraction, logs: tuple[tuple[int, Fraction], ...]) -> InfoNumber:
+    """rational + sum c ln b for any integers b > 1 (pairwise coprime or not)."""
+    items: dict[int, Fraction] = {}
+    for b, c in logs:
+        for e, k in BASIS.decompose(b).items():
+            items[e] = items.get(e, 0) + c * k
+    return InfoNumber._make(Fraction(rational), {e: c for e, c in items.items() if c})
+
+
+ZERO = InfoNumber._make(Fraction(0), {}, (0, 0))
+
+
+def linear_combination(
+    terms: Iterable[tuple[Rational, InfoNumber]], constant: Rational = 0
+) -> InfoNumber:
+    """constant + sum_i c_i x_i exactly, in one pass (one dict, one bracket).
+
+    The same number as the chain of ``+`` and ``*``, built without the
+    intermediate numbers (the hot loop of value iteration).
+    """
+    q = _exact(constant)
+    rational = q
+    logs: dict[int, Fraction] = {}
+    lo, hi = _floor_scaled(q), _ceil_scaled(q)
+    for c, x in terms:
+        c = _exact(c)
+        if not c:
+            continue
+        rational += x._rational * c
+        for b, v in x._current().items():
+            s = logs.get(b, 0) + v * c
+            if s:
+                logs[b] = s
+            else:
+                del logs[b]
+        if lo is not None:
+            if x._lo is None:
+                lo = hi = None
+            else:
+                xlo, xhi = _scale(x._lo, x._hi, c)
+                lo, hi = lo + xlo, hi + xhi
+    return InfoNumber._make(rational, logs, None if lo is None else (lo, hi))
 
 
 @contextmanager
@@ -358,25 +746,28 @@ def _iv_rational(q: Fraction) -> mpmath.ctx_iv.ivmpf:
     return IV.mpf(q.numerator) / q.denominator
 
 
-@lru_cache(maxsize=1 << 14)
-def _iv_log_prime(p: int, precision: int) -> mpmath.ctx_iv.ivmpf:
+@lru_cache(maxsize=1 << 16)
+def _iv_log(b: int, precision: int) -> mpmath.ctx_iv.ivmpf:
     with _iv_precision(precision):
-        return IV.log(p)
+        return IV.log(b)
 
 
 def ln(q: object) -> InfoNumber:
-    """ln q of a positive rational, exactly: sum of exponents times ln p."""
+    """ln q of a positive rational, exactly, over the coprime basis."""
     q = _exact(q)
     if q <= 0:
         raise ValueError(f"ln of a non-positive number {q}")
     logs: dict[int, Fraction] = {}
-    for p, e in _factor(q.numerator):
-        logs[p] = Fraction(e)
-    for p, e in _factor(q.denominator):
-        logs[p] = logs.get(p, 0) - e
-    with _iv_precision(START_PRECISION):
-        box = IV.log(_iv_rational(q))
-    return InfoNumber._make(Fraction(0), {p: c for p, c in logs.items() if c}, box)
+    lo = hi = 0
+    for b, k in BASIS.decompose(q.numerator).items():
+        blo, bhi = _log_bracket(b)
+        logs[b] = Fraction(k)
+        lo, hi = lo + k * blo, hi + k * bhi
+    for b, k in BASIS.decompose(q.denominator).items():
+        blo, bhi = _log_bracket(b)
+        logs[b] = Fraction(-k)
+        lo, hi = lo - k * bhi, hi - k * blo
+    return InfoNumber._make(Fraction(0), logs, (lo, hi))
 
 
 def xlnx(q: Fraction) -> InfoNumber:
@@ -389,32 +780,34 @@ def entropy(distribution: Iterable[Fraction]) -> InfoNumber:
 
     Raises ValueError for a negative probability.
     """
-    total = ZERO
+    terms = []
     for p in distribution:
         if p < 0:
             raise ValueError(f"negative probability {p}")
-        total = total - xlnx(p)
-    return total
+        if p:
+            terms.append((-p, ln(p)))
+    return linear_combination(terms)
 
 
 def sign(x: InfoNumber | Rational) -> int:
     """Certified sign of an exact number: -1, 0 or 1.
 
-    Exact zero is read off the coefficients; otherwise the value is enclosed
-    in an mpmath ``iv`` interval at 64, 128, 256, ... bits until the interval
-    excludes 0, which terminates (module docstring).
+    Exact zero is read off the coefficients; otherwise the bracket decides when
+    it excludes 0, else the value is enclosed in an mpmath ``iv`` interval at
+    128, 256, ... bits until the interval excludes 0, which terminates (module
+    docstring, (c)).
     """
     if not isinstance(x, InfoNumber):
         q = _exact(x)
         return (q > 0) - (q < 0)
     if not x._logs:
         return (x._rational > 0) - (x._rational < 0)
-    if x._box is not None:
-        if x._box.a > 0:
-            return 1
-        if x._box.b < 0:
-            return -1
-    precision = START_PRECISION
+    lo, hi = x.bracket()
+    if lo > 0:
+        return 1
+    if hi < 0:
+        return -1
+    precision = 2 * START_PRECISION
     while precision <= MAX_PRECISION:
         box = x.enclosure(precision)
         if box.a > 0:
@@ -426,10 +819,20 @@ def sign(x: InfoNumber | Rational) -> int:
 
 
 def compare(a: InfoNumber | Rational, b: InfoNumber | Rational) -> int:
-    """Certified comparison: the sign of a - b."""
-    if not isinstance(a, InfoNumber):
-        a = InfoNumber._make(_exact(a), {})
-    return sign(a - b)
+    """Certified comparison: the sign of a - b (disjoint brackets decide at once)."""
+    a = InfoNumber._coerce(a) if not isinstance(a, InfoNumber) else a
+    if a is None:
+        raise TypeError("compare: expected exact numbers")
+    o = InfoNumber._coerce(b)
+    if o is None:
+        raise TypeError(f"expected an exact rational, got {type(b).__name__}")
+    alo, ahi = a.bracket()
+    blo, bhi = o.bracket()
+    if ahi < blo:
+        return -1
+    if alo > bhi:
+        return 1
+    return sign(a - o)
 
 
 def max_with_ties(values: Iterable[tuple[object, InfoNumber]]) -> tuple[InfoNumber, list]:

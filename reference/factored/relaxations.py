@@ -1,0 +1,135 @@
+"""The six values of eq. (6) and of the paper's greedy bounds, on factored beliefs.
+
+The same values as ``reference.relaxations.bounds`` (same k reading:
+k = T - 1 at the root, A-hat_k = union of A(i) over F^k({x})), computed by
+:class:`~mabsense.reference.factored.value_iteration.FactoredSolver` on P and
+on the relaxations P_k and P_u (``FactoredModel.relaxation``), which share the
+arms' tables.  A value whose estimated tree (module ``limits``) exceeds
+``max_nodes`` is not computed: it is None and ``skipped`` says why.  V_u* of
+a 6x6 grid at T = 4 is such a value (about 1.4e6 beliefs in Case 1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from dataclasses import dataclass, field
+
+from mabsense.reference.exact import InfoNumber, compare
+from mabsense.reference.factored.limits import tree_sizes
+from mabsense.reference.factored.model import FactoredBelief, FactoredModel
+from mabsense.reference.factored.value_iteration import FactoredSolver, Tables
+from mabsense.reference.value_iteration import check_horizon
+
+__all__ = ["NAMES", "FactoredBounds", "bounds"]
+
+#: The values in the order of ``mabsense exact``.
+NAMES = ("V_star", "V_greedy", "V_k_star", "V_u_star", "V_k_greedy", "V_u_greedy")
+
+
+@dataclass(frozen=True)
+class FactoredBounds:
+    """The values of eq. (6) at one belief (``relaxations.Bounds``, with skips).
+
+    A value is None when its estimated tree was above the limit; ``skipped``
+    maps its name to the reason and ``estimated_nodes`` holds every estimate.
+    """
+
+    horizon: int
+    k: int
+    V_star: InfoNumber
+    V_greedy: InfoNumber
+    V_k_star: InfoNumber | None
+    V_u_star: InfoNumber | None
+    V_k_greedy: InfoNumber
+    V_u_greedy: InfoNumber
+    q_values: dict[Hashable, InfoNumber]
+    optimal_actions: tuple[Hashable, ...]
+    greedy_action: Hashable
+    estimated_nodes: dict[str, int] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
+
+    def values(self) -> dict[str, InfoNumber | None]:
+        """The six values by name, in the order of ``mabsense exact`` (None: skipped)."""
+        return {name: getattr(self, name) for name in NAMES}
+
+    def inequalities(self) -> dict[str, bool | None]:
+        """Which of the paper's (in)equalities hold, decided exactly (None: a value skipped)."""
+        v = self
+
+        def le(a: InfoNumber | None, b: InfoNumber | None) -> bool | None:
+            return None if a is None or b is None else compare(a, b) <= 0
+
+        def eq(a: InfoNumber | None, b: InfoNumber | None) -> bool | None:
+            return None if a is None or b is None else a == b
+
+        return {
+            "V_greedy <= V_star": le(v.V_greedy, v.V_star),
+            "V_star <= V_k_star": le(v.V_star, v.V_k_star),
+            "V_k_star <= V_u_star": le(v.V_k_star, v.V_u_star),
+            "V_k_star == V_k_greedy": eq(v.V_k_star, v.V_k_greedy),
+            "V_u_star == V_u_greedy": eq(v.V_u_star, v.V_u_greedy),
+            "V_star <= V_k_greedy": le(v.V_star, v.V_k_greedy),
+            "V_star <= V_u_greedy": le(v.V_star, v.V_u_greedy),
+        }
+
+
+def bounds(
+    problem: FactoredModel | object,
+    belief: FactoredBelief | None = None,
+    horizon: int = 1,
+    k: int | None = None,
+    max_nodes: int | None = None,
+) -> FactoredBounds:
+    """V*, V^{pi_G}, V_k*, V_u*, V_k^{pi_G}, V_u^{pi_G} at ``belief`` (default b_0), exactly.
+
+    ``problem``: a FactoredModel, Monitoring or factored MOMDP.  ``k``
+    defaults to horizon - 1.  With ``max_nodes``, a relaxation's V* whose
+    estimated tree is larger is skipped (None, reason in ``skipped``); V*
+    itself is never skipped here (the caller refuses the instance first, see
+    ``factored.command``).
+    """
+    check_horizon(horizon)
+    model = FactoredModel.of(problem)
+    belief = model.initial_belief() if belief is None else belief
+    k = horizon - 1 if k is None else check_horizon(k, minimum=0)
+    sizes = tree_sizes(model, belief.x, horizon, k)
+    tables = Tables()
+    original = FactoredSolver(model, tables)
+    key = original.key(belief)
+    relaxed = {}
+    for name, actions in (
+        ("k", model.relaxed_actions(belief.x, k)),
+        ("u", model.relaxed_actions()),
+    ):
+        sub = model.relaxation(actions)
+        solver = FactoredSolver(sub, tables)
+        relaxed[name] = (solver, solver.key(model.relaxed_belief(belief, sub)))
+    skipped = {}
+    values: dict[str, InfoNumber | None] = {}
+    for name, letter in (("V_k_star", "k"), ("V_u_star", "u")):
+        if max_nodes is not None and sizes[name] > max_nodes:
+            skipped[name] = (
+                f"not computed: its memoised belief tree is estimated at {sizes[name]} nodes "
+                f"(closed form, an upper bound), above the limit of {max_nodes}"
+            )
+            values[name] = None
+        else:
+            solver, rkey = relaxed[letter]
+            values[name] = solver.value(rkey, horizon)
+    ksolver, kkey = relaxed["k"]
+    usolver, ukey = relaxed["u"]
+    return FactoredBounds(
+        horizon=horizon,
+        k=k,
+        V_star=original.value(key, horizon),
+        V_greedy=original.greedy_value(key, horizon),
+        V_k_star=values["V_k_star"],
+        V_u_star=values["V_u_star"],
+        V_k_greedy=ksolver.greedy_value(kkey, horizon),
+        V_u_greedy=usolver.greedy_value(ukey, horizon),
+        q_values=original.q_values(key, horizon),
+        optimal_actions=original.optimal_actions(key, horizon),
+        greedy_action=original.greedy_action(key),
+        estimated_nodes=sizes,
+        skipped=skipped,
+    )
