@@ -9,7 +9,9 @@ perfect power.  Entropies and mutual informations of rational distributions
 (eq. 2 of the paper) live in this set: ln(n/d) = ln n - ln d, and n and d are
 written over the basis.
 
-The basis (:class:`CoprimeBasis`, one per process, :data:`BASIS`).  Every
+The basis (:class:`CoprimeBasis`: the process's :data:`BASIS`, or a fresh one
+for a block of work, :func:`fresh_basis`, so that a long-running process does
+not keep every integer it ever met).  Every
 integer n that enters (through :func:`ln` or the constructor) is split into its
 part over the primes below :data:`SMALL_PRIME_BOUND` (found by one gcd with their
 product, then trial division of that gcd) and a cofactor m with no such prime
@@ -26,6 +28,10 @@ small integers are still written over primes (ln(9/4) = 2 ln 3 - 2 ln 2), and a
 large non-smooth numerator costs a few gcds instead of a factorisation
 (sympy.factorint stalls on such numbers; tests/test_exact.py
 ``test_large_non_smooth_numbers``).
+
+A number remembers the basis and refinement it was written over; used under
+another basis it is rewritten over that one (its integers are decomposed again),
+so numbers from different blocks mix freely and exactly.
 
 Why this is enough (the proof the canonical form and the signs rest on).
 (a) Independence: if b_1, ..., b_n > 1 are pairwise coprime, then ln b_1, ...,
@@ -90,7 +96,9 @@ __all__ = [
     "InfoNumber",
     "as_fraction",
     "compare",
+    "current_basis",
     "entropy",
+    "fresh_basis",
     "linear_combination",
     "ln",
     "max_with_ties",
@@ -172,25 +180,46 @@ def as_fraction(value: object, field: str = "value") -> Fraction:
 Exponents = tuple[tuple[int, int], ...]
 
 
-def _power_root(n: int) -> tuple[int, int]:
-    """(r, k) with n = r^k and r not a perfect power (n > 1).
+@lru_cache(maxsize=1)
+def _small_exponents() -> tuple[int, ...]:
+    return tuple(sympy.primerange(2, 1 << 12))
 
-    Tries prime exponents k; n has no prime factor below SMALL_PRIME_BOUND when
-    called on a large cofactor, so r >= SMALL_PRIME_BOUND and k <= log n / log bound.
+
+def _prime_exponents() -> Iterator[int]:
+    """2, 3, 5, 7, ... (a table, then sympy.nextprime)."""
+    yield from _small_exponents()
+    k = _small_exponents()[-1]
+    while True:
+        k = int(sympy.nextprime(k))
+        yield k
+
+
+def _power_root(n: int, least: int = 2) -> tuple[int, int]:
+    """(r, k) with n = r^k and r not a perfect power (n > 1, every root of n >= least).
+
+    Tries prime exponents k with least^k <= n (a large cofactor has no prime factor
+    below SMALL_PRIME_BOUND, so its roots are at least that).
     """
     root, power = n, 1
-    k = 2
-    while (1 << k) <= root:
-        r, exact = sympy.integer_nthroot(root, k)
-        if exact:
+    step = least.bit_length() - 1
+    for k in _prime_exponents():
+        if k * step > root.bit_length():
+            break
+        while True:
+            if k == 2:
+                r = math.isqrt(root)
+                exact = r * r == root
+            else:
+                r, exact = sympy.integer_nthroot(root, k)
+            if not exact:
+                break
             root, power = r, power * k
-            continue
-        k = int(sympy.nextprime(k))
     return root, power
 
 
 def _refine(numbers: list[int]) -> list[int]:
-    """A gcd-free basis of ``numbers`` (integers > 1): pairwise coprime, no perfect powers.
+    """A gcd-free basis of ``numbers`` (integers > 1 without a prime factor below
+    SMALL_PRIME_BOUND): pairwise coprime, no perfect powers.
 
     Every input is a product of powers of the result (module docstring).
     """
@@ -208,7 +237,7 @@ def _refine(numbers: list[int]) -> list[int]:
                 break
         else:
             base.append(x)
-    return sorted({_power_root(b)[0] for b in base})
+    return sorted({_power_root(b, SMALL_PRIME_BOUND)[0] for b in base})
 
 
 def _express(n: int, base: Iterable[int]) -> Exponents:
@@ -306,7 +335,7 @@ class CoprimeBasis:
             return current
         hits = self._sharing(m)
         if not hits:
-            root, power = _power_root(m)
+            root, power = _power_root(m, SMALL_PRIME_BOUND)
             self._add(root)
             out: Exponents = ((root, power),)
         else:
@@ -351,6 +380,30 @@ class CoprimeBasis:
 #: The basis of this process.  Numbers from another process (pickles) are
 #: rewritten over it when they are loaded (``InfoNumber.__reduce__``).
 BASIS = CoprimeBasis()
+#: The stack of active bases; the last one is current (:func:`fresh_basis`).
+_ACTIVE: list[CoprimeBasis] = [BASIS]
+
+
+def current_basis() -> CoprimeBasis:
+    """The basis new numbers are written over (:data:`BASIS` outside :func:`fresh_basis`)."""
+    return _ACTIVE[-1]
+
+
+@contextmanager
+def fresh_basis() -> Iterator[CoprimeBasis]:
+    """Write the numbers of a block over a new, empty basis (restored afterwards).
+
+    The values computed are the same; a number of the block used after it is
+    rewritten over the basis then current.  The factored solver's ``solve`` and
+    ``bounds`` run in one, so that the integers of one solve are not scanned by
+    the next.
+    """
+    basis = CoprimeBasis()
+    _ACTIVE.append(basis)
+    try:
+        yield basis
+    finally:
+        _ACTIVE.remove(basis)
 
 
 def _exact(value: object) -> Fraction:
@@ -411,14 +464,14 @@ class InfoNumber:
     Ordering is certified (see the module docstring).
 
     ``logs`` keys must be pairwise coprime integers > 1 that are not perfect
-    powers (primes, for instance); the number is stored over the process's
-    basis (:data:`BASIS`), which may split a key (6 becomes 2 and 3).
+    powers (primes, for instance); the number is stored over the current
+    basis (:func:`current_basis`), which may split a key (6 becomes 2 and 3).
     The stored representation of a number may be refined later (a retired
     basis element is rewritten over its pieces); its value, ``rational``,
     equality and hash never change.
     """
 
-    __slots__ = ("_epoch", "_hash", "_hi", "_lo", "_logs", "_rational")
+    __slots__ = ("_basis", "_epoch", "_hash", "_hi", "_lo", "_logs", "_rational")
 
     _rational: Fraction
     _logs: dict[int, Fraction]
@@ -434,15 +487,17 @@ class InfoNumber:
                 if math.gcd(b, other) > 1:
                     raise ValueError(f"log coefficient keys {other} and {b} are not coprime")
             keys.append(b)
+        basis = _ACTIVE[-1]
         items: dict[int, Fraction] = {}
         for b, c in (logs or {}).items():
             c = _exact(c)
             if c:
-                for e, k in BASIS.decompose(b).items():
+                for e, k in basis.decompose(b).items():
                     items[e] = items.get(e, 0) + c * k
         self._rational = _exact(rational)
         self._logs = {e: c for e, c in items.items() if c}
-        self._epoch = BASIS.epoch
+        self._basis = basis
+        self._epoch = basis.epoch
         self._hash: int | None = None
         self._lo: int | None = None
         self._hi: int | None = None
@@ -453,13 +508,18 @@ class InfoNumber:
         rational: Fraction,
         logs: dict[int, Fraction],
         bracket: tuple[int, int] | None = None,
-        epoch: int | None = None,
+        like: InfoNumber | None = None,
     ) -> InfoNumber:
-        """Internal constructor: ``logs`` has basis keys and non-zero values."""
+        """Internal constructor: ``logs`` has keys of the current basis (or of ``like``'s
+        basis and refinement) and non-zero values."""
         self = object.__new__(cls)
         self._rational = rational
         self._logs = logs
-        self._epoch = BASIS.epoch if epoch is None else epoch
+        if like is None:
+            self._basis = _ACTIVE[-1]
+            self._epoch = self._basis.epoch
+        else:
+            self._basis, self._epoch = like._basis, like._epoch
         self._hash = None
         self._lo, self._hi = bracket if bracket is not None else (None, None)
         return self
@@ -470,15 +530,25 @@ class InfoNumber:
 
     def _current(self) -> dict[int, Fraction]:
         """The coefficients over the current basis (retired keys rewritten)."""
-        if self._epoch != BASIS.epoch:
-            retired = BASIS.retired
+        basis = _ACTIVE[-1]
+        if self._basis is basis:
+            if self._epoch == basis.epoch:
+                return self._logs
+            retired = basis.retired
             if any(b in retired for b in self._logs):
                 out: dict[int, Fraction] = {}
                 for b, c in self._logs.items():
-                    for e, k in BASIS.expand(b):
+                    for e, k in basis.expand(b):
                         out[e] = out.get(e, 0) + c * k
                 self._logs = {e: c for e, c in out.items() if c}
-            self._epoch = BASIS.epoch
+        else:  # written over another basis: decompose its integers over this one
+            out = {}
+            for b, c in self._logs.items():
+                for e, k in basis.decompose(b).items():
+                    out[e] = out.get(e, 0) + c * k
+            self._logs = {e: c for e, c in out.items() if c}
+            self._basis = basis
+        self._epoch = basis.epoch
         return self._logs
 
     # -- views ---------------------------------------------------------------
@@ -604,7 +674,7 @@ class InfoNumber:
     def __neg__(self) -> InfoNumber:
         bracket = None if self._lo is None else (-self._hi, -self._lo)
         logs = {b: -c for b, c in self._logs.items()}
-        return InfoNumber._make(-self._rational, logs, bracket, self._epoch)
+        return InfoNumber._make(-self._rational, logs, bracket, self)
 
     def __pos__(self) -> InfoNumber:
         return self
@@ -629,7 +699,7 @@ class InfoNumber:
             return ZERO
         bracket = None if self._lo is None else _scale(self._lo, self._hi, k)
         logs = {b: c * k for b, c in self._logs.items()}
-        return InfoNumber._make(self._rational * k, logs, bracket, self._epoch)
+        return InfoNumber._make(self._rational * k, logs, bracket, self)
 
     __rmul__ = __mul__
 
@@ -686,12 +756,41 @@ class InfoNumber:
         """The certified sign: -1, 0 or 1 (see the module docstring)."""
         return sign(self)
 
+    @classmethod
+    def parse(cls, text: str) -> InfoNumber:
+        """The number ``str(x)`` printed: "q + c*ln b - ln b' ..." (any integers b > 1).
+
+        The exact strings of ``mabsense exact --json`` read back exactly; raises
+        ValueError naming the term that is not of that form.
+        """
+        if not isinstance(text, str) or not text.strip():
+            raise ValueError(f"not an information number: {text!r}")
+        rational = Fraction(0)
+        logs: list[tuple[int, Fraction]] = []
+        for term in text.strip().replace(" - ", " + -").split(" + "):
+            coefficient, sep, base = term.partition("ln ")
+            try:
+                if not sep:
+                    rational += Fraction(coefficient)
+                    continue
+                coefficient = coefficient.removesuffix("*")
+                c = {"": Fraction(1), "-": Fraction(-1)}.get(coefficient)
+                c = Fraction(coefficient) if c is None else c
+                b = int(base)
+            except (ValueError, ZeroDivisionError):
+                raise ValueError(f"not an information number: term {term!r} of {text!r}") from None
+            if b < 2:
+                raise ValueError(f"not an information number: ln {b} in {text!r}")
+            logs.append((b, c))
+        return _from_logs(rational, tuple(logs))
+
 
 def _from_logs(rational: Fraction, logs: tuple[tuple[int, Fraction], ...]) -> InfoNumber:
     """rational + sum c ln b for any integers b > 1 (pairwise coprime or not)."""
+    basis = _ACTIVE[-1]
     items: dict[int, Fraction] = {}
     for b, c in logs:
-        for e, k in BASIS.decompose(b).items():
+        for e, k in basis.decompose(b).items():
             items[e] = items.get(e, 0) + c * k
     return InfoNumber._make(Fraction(rational), {e: c for e, c in items.items() if c})
 
@@ -705,30 +804,38 @@ def linear_combination(
     """constant + sum_i c_i x_i exactly, in one pass (one dict, one bracket).
 
     The same number as the chain of ``+`` and ``*``, built without the
-    intermediate numbers (the hot loop of value iteration).
+    intermediate numbers (the hot loop of value iteration): the coefficients
+    are summed as integers over one common denominator and reduced once.
     """
     q = _exact(constant)
     rational = q
-    logs: dict[int, Fraction] = {}
     lo, hi = _floor_scaled(q), _ceil_scaled(q)
+    parts = []
+    common = 1
     for c, x in terms:
         c = _exact(c)
         if not c:
             continue
         rational += x._rational * c
-        for b, v in x._current().items():
-            s = logs.get(b, 0) + v * c
-            if s:
-                logs[b] = s
-            else:
-                del logs[b]
+        logs = x._current()
+        if logs:
+            d = math.lcm(*(v.denominator for v in logs.values()))
+            parts.append((c, logs, d))
+            common = math.lcm(common, c.denominator * d)
         if lo is not None:
             if x._lo is None:
                 lo = hi = None
             else:
                 xlo, xhi = _scale(x._lo, x._hi, c)
                 lo, hi = lo + xlo, hi + xhi
-    return InfoNumber._make(rational, logs, None if lo is None else (lo, hi))
+    sums: dict[int, int] = {}
+    for c, logs, d in parts:
+        scale = c.numerator * (common // (c.denominator * d))
+        get = sums.get
+        for b, v in logs.items():
+            sums[b] = get(b, 0) + v.numerator * (d // v.denominator) * scale
+    out = {b: Fraction(n, common) for b, n in sums.items() if n}
+    return InfoNumber._make(rational, out, None if lo is None else (lo, hi))
 
 
 @contextmanager
@@ -757,13 +864,14 @@ def ln(q: object) -> InfoNumber:
     q = _exact(q)
     if q <= 0:
         raise ValueError(f"ln of a non-positive number {q}")
+    basis = _ACTIVE[-1]
     logs: dict[int, Fraction] = {}
     lo = hi = 0
-    for b, k in BASIS.decompose(q.numerator).items():
+    for b, k in basis.decompose(q.numerator).items():
         blo, bhi = _log_bracket(b)
         logs[b] = Fraction(k)
         lo, hi = lo + k * blo, hi + k * bhi
-    for b, k in BASIS.decompose(q.denominator).items():
+    for b, k in basis.decompose(q.denominator).items():
         blo, bhi = _log_bracket(b)
         logs[b] = Fraction(-k)
         lo, hi = lo - k * bhi, hi - k * blo

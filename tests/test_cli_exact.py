@@ -59,15 +59,20 @@ def test_malformed_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -
     assert "Traceback" not in err
 
 
-def test_too_many_cells_for_the_reference(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+def test_too_many_cells_for_the_joint_reference(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     data = json.loads(Path(EXAMPLE).read_text())
     data["grid"] = [4, 4]
     data["prior"] = "1/2"
     data["sensed"] = {"p01": "1/5", "p11": "4/5"}
     path = tmp_path / "big.json"
     path.write_text(json.dumps(data))
-    assert main(["exact", str(path), "-T", "1"]) == 2
+    assert main(["exact", str(path), "-T", "1", "--joint"]) == 2
     assert "exact reference handles at most" in capsys.readouterr().err
+    # The factored mode (the default for problem files) has no such limit.
+    assert main(["exact", str(path), "-T", "1"]) == 0
+    assert "factored mode" in capsys.readouterr().out
 
 
 def test_lagrangian_bounds(capsys: pytest.CaptureFixture) -> None:

@@ -27,6 +27,7 @@ them alike), with Python's garbage collector off during the timed loop (as
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
   at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
+* ``factored``: the exact factored reference at 6x6, T = 3 and 4 (reference/factored/benchmark.py).
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
+from mabsense.reference.factored import benchmark as factored_benchmark
 
 __all__ = ["KINDS", "main", "run"]
 
@@ -217,6 +219,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
+    "factored": lambda seed, **_: factored_benchmark.run(seed),
 }
 KINDS = tuple(BENCHMARKS)
 

@@ -7,7 +7,8 @@ information number: the same numbers as the joint reference, without its
 2^12 limit on the joint state space.
 
 Modules: ``model`` (FactoredModel, FactoredBelief), ``value_iteration``
-(eq. 3: FactoredSolver, solve), ``relaxations`` (eq. 6: bounds), ``limits``
+(eq. 3: FactoredSolver, solve), ``relaxations`` (eq. 6: bounds; the Lagrangian
+bound of reference/whittle.py at any factored belief), ``limits``
 (closed-form tree sizes), ``command`` (``mabsense exact`` in factored mode),
 ``benchmark`` (``mabsense bench --fast factored``).
 
@@ -24,7 +25,12 @@ from mabsense.reference.factored.model import (
     NotFactored,
     joint_factors,
 )
-from mabsense.reference.factored.relaxations import FactoredBounds, bounds
+from mabsense.reference.factored.relaxations import (
+    FactoredBounds,
+    bounds,
+    lagrangian_minimum,
+    lagrangian_relaxation,
+)
 from mabsense.reference.factored.value_iteration import FactoredSolver, Tables, solve
 
 __all__ = [
@@ -36,6 +42,8 @@ __all__ = [
     "Tables",
     "bounds",
     "joint_factors",
+    "lagrangian_minimum",
+    "lagrangian_relaxation",
     "solve",
     "tree_size",
     "tree_sizes",

@@ -20,7 +20,7 @@ __all__ = ["factored_bounds"]
 
 
 def factored_bounds(spec: Monitoring, horizon: int, max_nodes: int) -> FactoredBounds:
-    """The values of ``mabsense exact`` at the file's b_0, or UsageError when V*'s tree is too big."""
+    """The values of ``mabsense exact`` at the file's b_0; UsageError when V*'s tree is too big."""
     model = FactoredModel.from_monitoring(spec)
     size = tree_sizes(model, model.x0, horizon, horizon - 1)["V_star"]
     if size > max_nodes:

@@ -11,16 +11,18 @@ a 6x6 grid at T = 4 is such a value (about 1.4e6 beliefs in Case 1).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Hashable
 from dataclasses import dataclass, field
 
-from mabsense.reference.exact import InfoNumber, compare
+from mabsense.reference.exact import InfoNumber, compare, fresh_basis
 from mabsense.reference.factored.limits import tree_sizes
 from mabsense.reference.factored.model import FactoredBelief, FactoredModel
 from mabsense.reference.factored.value_iteration import FactoredSolver, Tables
 from mabsense.reference.value_iteration import check_horizon
+from mabsense.reference.whittle import VARIANTS, LagrangianMinimum, LagrangianRelaxation
 
-__all__ = ["NAMES", "FactoredBounds", "bounds"]
+__all__ = ["NAMES", "FactoredBounds", "bounds", "lagrangian_minimum", "lagrangian_relaxation"]
 
 #: The values in the order of ``mabsense exact``.
 NAMES = ("V_star", "V_greedy", "V_k_star", "V_u_star", "V_k_greedy", "V_u_greedy")
@@ -86,50 +88,100 @@ def bounds(
     defaults to horizon - 1.  With ``max_nodes``, a relaxation's V* whose
     estimated tree is larger is skipped (None, reason in ``skipped``); V*
     itself is never skipped here (the caller refuses the instance first, see
-    ``factored.command``).
+    ``factored.command``).  Runs over a fresh coprime basis (``exact.fresh_basis``).
     """
     check_horizon(horizon)
     model = FactoredModel.of(problem)
+    with fresh_basis():
+        belief = model.initial_belief() if belief is None else belief
+        k = horizon - 1 if k is None else check_horizon(k, minimum=0)
+        sizes = tree_sizes(model, belief.x, horizon, k)
+        tables = Tables()
+        original = FactoredSolver(model, tables)
+        key = original.key(belief)
+        relaxed = {}
+        for name, actions in (
+            ("k", model.relaxed_actions(belief.x, k)),
+            ("u", model.relaxed_actions()),
+        ):
+            sub = model.relaxation(actions)
+            solver = FactoredSolver(sub, tables)
+            relaxed[name] = (solver, solver.key(model.relaxed_belief(belief, sub)))
+        skipped = {}
+        values: dict[str, InfoNumber | None] = {}
+        for name, letter in (("V_k_star", "k"), ("V_u_star", "u")):
+            if max_nodes is not None and sizes[name] > max_nodes:
+                skipped[name] = (
+                    f"not computed: its memoised belief tree is estimated at {sizes[name]} nodes "
+                    f"(closed form, an upper bound), above the limit of {max_nodes}"
+                )
+                values[name] = None
+            else:
+                solver, rkey = relaxed[letter]
+                values[name] = solver.value(rkey, horizon)
+        ksolver, kkey = relaxed["k"]
+        usolver, ukey = relaxed["u"]
+        return FactoredBounds(
+            horizon=horizon,
+            k=k,
+            V_star=original.value(key, horizon),
+            V_greedy=original.greedy_value(key, horizon),
+            V_k_star=values["V_k_star"],
+            V_u_star=values["V_u_star"],
+            V_k_greedy=ksolver.greedy_value(kkey, horizon),
+            V_u_greedy=usolver.greedy_value(ukey, horizon),
+            q_values=original.q_values(key, horizon),
+            optimal_actions=original.optimal_actions(key, horizon),
+            greedy_action=original.greedy_action(key),
+            estimated_nodes=sizes,
+            skipped=skipped,
+        )
+
+
+def lagrangian_relaxation(
+    problem: FactoredModel | object,
+    belief: FactoredBelief | None = None,
+    horizon: int = 1,
+    variant: str = "plain",
+) -> LagrangianRelaxation:
+    """The Lagrangian relaxation (reference/whittle.py, (L1)-(L2)) at any factored belief.
+
+    ``whittle.relaxation`` takes a Monitoring at its prior or a joint belief; this takes
+    the factors directly (any number of cells).  The "k" variant's earliest(a) is
+    min{s >= 0 : a in A-hat_s(x)} (whittle note (iv)), from the model's internal dynamics.
+    """
+    horizon = check_horizon(horizon)
+    if variant not in VARIANTS:
+        raise ValueError(f"variant: expected one of {VARIANTS}, got {variant!r}")
+    model = FactoredModel.of(problem)
     belief = model.initial_belief() if belief is None else belief
-    k = horizon - 1 if k is None else check_horizon(k, minimum=0)
-    sizes = tree_sizes(model, belief.x, horizon, k)
-    tables = Tables()
-    original = FactoredSolver(model, tables)
-    key = original.key(belief)
-    relaxed = {}
-    for name, actions in (
-        ("k", model.relaxed_actions(belief.x, k)),
-        ("u", model.relaxed_actions()),
-    ):
-        sub = model.relaxation(actions)
-        solver = FactoredSolver(sub, tables)
-        relaxed[name] = (solver, solver.key(model.relaxed_belief(belief, sub)))
-    skipped = {}
-    values: dict[str, InfoNumber | None] = {}
-    for name, letter in (("V_k_star", "k"), ("V_u_star", "u")):
-        if max_nodes is not None and sizes[name] > max_nodes:
-            skipped[name] = (
-                f"not computed: its memoised belief tree is estimated at {sizes[name]} nodes "
-                f"(closed form, an upper bound), above the limit of {max_nodes}"
-            )
-            values[name] = None
-        else:
-            solver, rkey = relaxed[letter]
-            values[name] = solver.value(rkey, horizon)
-    ksolver, kkey = relaxed["k"]
-    usolver, ukey = relaxed["u"]
-    return FactoredBounds(
-        horizon=horizon,
-        k=k,
-        V_star=original.value(key, horizon),
-        V_greedy=original.greedy_value(key, horizon),
-        V_k_star=values["V_k_star"],
-        V_u_star=values["V_u_star"],
-        V_k_greedy=ksolver.greedy_value(kkey, horizon),
-        V_u_greedy=usolver.greedy_value(ukey, horizon),
-        q_values=original.q_values(key, horizon),
-        optimal_actions=original.optimal_actions(key, horizon),
-        greedy_action=original.greedy_action(key),
-        estimated_nodes=sizes,
-        skipped=skipped,
+    if len(belief.marginals) != len(model.arms):
+        raise ValueError(f"belief: expected {len(model.arms)} marginals")
+    arms = tuple(
+        dataclasses.replace(arm, belief=p)
+        for arm, p in zip(model.arms, belief.marginals, strict=True)
     )
+    earliest = dict.fromkeys(model.action_order, horizon)
+    if variant == "k":
+        for s in reversed(range(horizon)):
+            for a in model.relaxed_actions(belief.x, s):
+                earliest[a] = s
+    else:
+        earliest = dict.fromkeys(model.action_order, 0)
+    steps = tuple(earliest[a] for a in model.action_order)
+    return LagrangianRelaxation(arms, model.discount, horizon, steps, variant)
+
+
+def lagrangian_minimum(
+    problem: FactoredModel | object,
+    belief: FactoredBelief | None = None,
+    horizon: int = 1,
+    variant: str = "plain",
+    refine: bool = True,
+) -> LagrangianMinimum:
+    """min over lambda of B(lambda) at a factored belief, certified.
+
+    As ``whittle.lagrangian_minimum``; a valid upper bound on V*_t(b) for either
+    variant (whittle notes (ii)-(iv)).
+    """
+    return lagrangian_relaxation(problem, belief, horizon, variant).minimum(refine)

@@ -29,7 +29,14 @@ from __future__ import annotations
 from collections.abc import Hashable
 from fractions import Fraction
 
-from mabsense.reference.exact import ZERO, InfoNumber, compare, linear_combination, max_with_ties
+from mabsense.reference.exact import (
+    ZERO,
+    InfoNumber,
+    compare,
+    fresh_basis,
+    linear_combination,
+    max_with_ties,
+)
 from mabsense.reference.factored.model import FactoredBelief, FactoredModel
 from mabsense.reference.value_iteration import Solution, check_horizon
 from mabsense.reference.whittle import Arm
@@ -280,17 +287,20 @@ def solve(
     ``problem`` is a FactoredModel, a ``domains.Monitoring`` or a factored
     ``model.MOMDP`` (``FactoredModel.of``).  Returns the joint reference's
     ``Solution``: V*, Q*(b, a) of every a in A(x), the exact optimal set, the
-    greedy action and V^{pi_G}.
+    greedy action and V^{pi_G}.  Runs over a fresh coprime basis
+    (``exact.fresh_basis``): the numbers are the same, and a long run of
+    solves does not keep every integer of every tree.
     """
     check_horizon(horizon)
     model = FactoredModel.of(problem)
-    solver = FactoredSolver(model)
-    key = solver._resolve(belief)
-    return Solution(
-        horizon=horizon,
-        value=solver.value(key, horizon),
-        q_values=solver.q_values(key, horizon),
-        optimal_actions=solver.optimal_actions(key, horizon),
-        greedy_action=solver.greedy_action(key),
-        greedy_value=solver.greedy_value(key, horizon),
-    )
+    with fresh_basis():
+        solver = FactoredSolver(model)
+        key = solver._resolve(belief)
+        return Solution(
+            horizon=horizon,
+            value=solver.value(key, horizon),
+            q_values=solver.q_values(key, horizon),
+            optimal_actions=solver.optimal_actions(key, horizon),
+            greedy_action=solver.greedy_action(key),
+            greedy_value=solver.greedy_value(key, horizon),
+        )
