@@ -26,8 +26,10 @@ recorded with its expression over the new elements, and every number that
 still uses it is rewritten on its next use (the value does not change).  So
 small integers are still written over primes (ln(9/4) = 2 ln 3 - 2 ln 2), and a
 large non-smooth numerator costs a few gcds instead of a factorisation
-(sympy.factorint stalls on such numbers; tests/test_exact.py
-``test_large_non_smooth_numbers``).
+(sympy.factorint stalls on such numbers; tests/test_exact_basis.py
+``test_large_non_smooth_numbers_are_not_factored``).  The small primes and the
+large elements together are pairwise coprime (a large element has no small
+prime factor), and they are the only keys of a number written over the basis.
 
 A number remembers the basis and refinement it was written over; used under
 another basis it is rewritten over that one (its integers are decomposed again),
@@ -56,16 +58,19 @@ Why this is enough (the proof the canonical form and the signs rest on).
     at 64, 128, 256, ... bits until the interval excludes 0 terminates:
     certified signs.  Exact zero is read off the coefficients (b).
 (d) Hash: equal values must hash equal even when one was written before a
-    basis refinement and one after.  The hash therefore uses invariants of the
-    value only: q_0, the least positive integer D with D * L in
-    ln(Q_{>0}) (= lcm of the coefficients' denominators, because every basis
-    element is a product of primes whose exponents have gcd 1: no perfect
-    powers), and the reduced fraction u/v = e^{D L} taken modulo the prime
-    2^61 - 1 (its numerator and denominator are the products of b^{D c_b}
-    over positive and negative c_b, coprime by construction).  A rational
-    InfoNumber hashes like its Fraction.
-Checked by tests/test_exact.py (``test_sign_*``, ``test_hash_*``,
-``test_coprime_basis_*``).
+    basis refinement and one after (or over another basis).  The hash
+    therefore uses invariants of the value only.  Write L for the log part.
+    Let D be the least positive integer with D * L = ln r for a rational r;
+    D is the lcm of the denominators of the c_b, because every basis element
+    is a product of primes whose exponents have gcd 1 (no perfect powers), so
+    D * c_b * (exponent of p in b) is an integer for every p exactly when
+    D * c_b is.  Then r = u/v in lowest terms, with u (v) the product of
+    b^{D c_b} over the positive (negative) c_b, coprime because the b are.
+    The hash is that of (q_0, D, u mod 2^61 - 1, v mod 2^61 - 1), computed with
+    modular powers; a rational InfoNumber hashes like its Fraction.
+Checked by tests/test_exact.py (``test_sign_*``, ``test_hash_*``) and
+tests/test_exact_basis.py (``test_hash_is_invariant_under_refinement``,
+``test_coprime_basis_stays_gcd_free``, ``test_near_tie_*``).
 
 Enclosures.  Every number carries an integer bracket [lo, hi] * 2^-BRACKET_BITS
 containing it, propagated through the arithmetic with floor and ceiling

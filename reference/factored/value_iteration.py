@@ -144,11 +144,12 @@ class FactoredSolver:
 
     # -- beliefs ---------------------------------------------------------------
     def key(self, belief: FactoredBelief) -> Key:
-        """The interned key (x, ids) of a belief of this model."""
-        if len(belief.marginals) != len(self._arms):
-            raise ValueError(
-                f"belief: expected {len(self._arms)} marginals, got {len(belief.marginals)}"
-            )
+        """The interned key (x, ids) of a belief of this model (``model.belief`` validates one)."""
+        if belief.x not in self._actions or len(belief.marginals) != len(self._arms):
+            raise ValueError(f"belief: not a belief of this model: {belief!r}")
+        for t, p in zip(self._arms, belief.marginals, strict=True):
+            if len(p) != t.arm.size:
+                raise ValueError(f"belief: arm {t.arm.name!r} has {t.arm.size} values, got {p!r}")
         return belief.x, tuple(
             t.intern(p) for t, p in zip(self._arms, belief.marginals, strict=True)
         )
