@@ -256,3 +256,16 @@ def test_cli_joint_and_factored_print_the_same_values(capsys: pytest.CaptureFixt
         assert outs[0][key]["float"] == outs[1][key]["float"]
     assert outs[0]["inequalities"] == outs[1]["inequalities"]
     assert outs[1]["mode"] == "joint"
+
+
+def test_exact_ties_are_kept() -> None:
+    """Identical cells with a uniform prior on a 3x3 grid: from the centre, every action is
+    optimal at T = 2 (an exact five-way tie), as in the joint reference."""
+    spec = Monitoring.from_graph(
+        grid_graph(3, 3), x0=4, prior=[F(1, 2)] * 9, sensed=[(F(1, 10), F(9, 10))] * 9
+    )
+    fact = solve(spec, None, 2)
+    assert fact.optimal_actions == (1, 3, 4, 5, 7)
+    assert len(set(fact.q_values.values())) == 1
+    joint = joint_solve(spec.to_momdp(), None, 2)
+    assert (fact.value, fact.optimal_actions) == (joint.value, joint.optimal_actions)
