@@ -32,6 +32,7 @@ them alike), with Python's garbage collector off during the timed loop (as
   and the CLI's ``warmup_seconds`` (numba cache load) apart.
 * ``loop``: the closed loop's own cost per step, planning excluded; target <= 20 us
   (fast/simulate/bench.py).
+* ``factored``: the exact factored reference at 6x6, T = 3 and 4 (reference/factored/benchmark.py).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
 from mabsense.fast.simulate.bench import bench_loop
+from mabsense.reference.factored import benchmark as factored_benchmark
 
 __all__ = ["KINDS", "main", "run"]
 
@@ -269,6 +271,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "table1": lambda seed, **_: bench_table1(seed),
     "cli": lambda **_: bench_cli(),
     "loop": lambda seed, **_: bench_loop(seed),
+    "factored": lambda seed, **_: factored_benchmark.run(seed),
 }
 KINDS = tuple(BENCHMARKS)
 
