@@ -140,6 +140,7 @@ __all__ = [
     "Agent",
     "OccupancyBound",
     "OccupancyLP",
+    "float_policy",
     "occupancy_bound",
     "occupancy_lp",
     "whittle_multipliers",
@@ -371,25 +372,25 @@ class OccupancyLP:
         return value
 
     def repair(
-        self, shares: Sequence[Sequence[Mapping[Hashable, float]]]
+        self, policy: Sequence[Sequence[Mapping[Hashable, Fraction]]]
     ) -> list[list[dict[Hashable, Fraction]]]:
-        """An exactly feasible rho close to a float one (forward, step by step).
+        """An exactly feasible rho that follows a rational policy as closely as (O3) allows.
 
-        ``shares[c][j][a]`` are float weights (a float primal); each row is
-        rounded to multiples of 2^-SHARE_BITS and normalised into a rational
-        policy sigma_c(a | j) (uniform where the row is 0).  At each (s, y), with
-        the exact masses m_c(j) that reach it (equal totals M for every copy),
+        ``policy[c][j]`` are weights >= 0 over the actions of copy c's state j
+        (normalised here into sigma_c(a | j); uniform where they are all 0 or
+        missing).  Forward, step by step: at each (s, y), with the exact masses
+        m_c(j) that reach it (equal totals M for every copy),
         col_c(a) = sum_j m_c(j) sigma_c(a | j), mx(a) = max_c col_c(a),
         theta = M / sum_a mx(a) and
 
             rho_c(j, a) = theta m_c(j) (sigma_c(a | j) + (mx(a) - col_c(a)) / M):
 
         rows sum to m_c(j) and columns to pi(a) = theta mx(a) for every copy, all
-        >= 0, so (O1)-(O3) hold exactly; where the copies' float columns agree,
+        >= 0, so (O1)-(O3) hold exactly; where the copies' columns agree,
         theta = 1 and rho = m sigma.  Checked by ``test_repair_is_feasible``.
         """
         sigma = [
-            [_policy(shares[c][j], st) for j, st in enumerate(copy.states)]
+            [_normalised(policy[c][j], st) for j, st in enumerate(copy.states)]
             for c, copy in enumerate(self.copies)
         ]
         rho: list[list[dict[Hashable, Fraction]]] = [
@@ -421,12 +422,29 @@ class OccupancyLP:
                         continue
                     row = {a: theta * m * (sigma[c][j][a] + extra[a]) for a in actions}
                     rho[c][j] = {a: v for a, v in row.items() if v}
-                    st = self.copies[c].states[j]
-                    for a, nxt in st.moves:
-                        r = row[a]
+                    for a, nxt in self.copies[c].states[j].moves:
                         for p, k in nxt:
-                            mass[c][k] += p * r
+                            mass[c][k] += p * row[a]
         return rho
+
+
+def float_policy(
+    shares: Sequence[Sequence[Mapping[Hashable, float]]],
+) -> list[list[dict[Hashable, Fraction]]]:
+    """Float primal values as rational weights: rows scaled to max 1, steps of 2^-SHARE_BITS."""
+    scale = 1 << SHARE_BITS
+    out = []
+    for rows in shares:
+        copy_rows = []
+        for row in rows:
+            top = max((v for v in row.values() if math.isfinite(v)), default=0.0)
+            copy_rows.append(
+                {a: Fraction(round(max(v, 0.0) / top * scale)) for a, v in row.items()}
+                if top > 0
+                else {}
+            )
+        out.append(copy_rows)
+    return out
 
 
 def max_q(values: Sequence[InfoNumber]) -> InfoNumber:
@@ -438,16 +456,17 @@ def max_q(values: Sequence[InfoNumber]) -> InfoNumber:
     return best
 
 
-def _policy(weights: Mapping[Hashable, float], state: _State) -> dict[Hashable, Fraction]:
+def _normalised(weights: Mapping[Hashable, Fraction], state: _State) -> dict[Hashable, Fraction]:
+    """sigma(a | state): the weights normalised over A(y) (uniform when they sum to 0)."""
     actions = [a for a, _ in state.moves]
-    scale = 1 << SHARE_BITS
-    top = max((weights.get(a, 0.0) for a in actions), default=0.0)
-    rounded = {
-        a: Fraction(round(max(weights.get(a, 0.0), 0.0) / top * scale)) if top > 0 else Fraction(1)
-        for a in actions
-    }
-    total = sum(rounded.values(), Fraction(0))
-    return {a: v / total for a, v in rounded.items()}
+    if set(weights) - set(actions):
+        raise ValueError(f"policy: actions {set(weights) - set(actions)} are not in A({state.y!r})")
+    if any(not isinstance(w, Fraction | int) or w < 0 for w in weights.values()):
+        raise ValueError(f"policy: weights at {state.step, state.y} must be rationals >= 0")
+    total = sum((Fraction(weights.get(a, 0)) for a in actions), Fraction(0))
+    if not total:
+        return {a: Fraction(1, len(actions)) for a in actions}
+    return {a: Fraction(weights.get(a, 0)) / total for a in actions}
 
 
 def occupancy_lp(
@@ -658,7 +677,7 @@ def occupancy_bound(
         other = lp.dual_bound(fallback)
         if compare(other, upper) < 0:
             upper, mu = other, fallback
-    rho = lp.repair(found.shares)
+    rho = lp.repair(float_policy(found.shares))
     lower = lp.check_primal(rho)
     if compare(lower, upper) > 0:
         raise ArithmeticError("occupancy certificate: primal value above the dual bound")
