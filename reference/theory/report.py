@@ -29,6 +29,7 @@ from tqdm import tqdm
 from mabsense.reference.exact import compare
 from mabsense.reference.relaxations import Bounds, bounds
 from mabsense.reference.theory.counterexamples import CLAIMS, Counterexample, check_instance, store
+from mabsense.reference.theory.occupancy import check_occupancy, occupancy_lines
 from mabsense.reference.theory.random_problems import (
     VIOLATIONS,
     NumpySource,
@@ -321,6 +322,7 @@ def run_checks(
     for rng, population in zip(rng_greedy, POPULATIONS, strict=True):
         results += check_greedy_claims(rng, instances, population, folder, show)
     results += check_lagrangian(rng_lagrangian, instances, show)
+    results += check_occupancy(seed, instances, folder, show)
     return results
 
 
@@ -422,5 +424,6 @@ def write_report(results: list[ClaimResult], path: Path, command: str, seed: int
             lines += ["", "Smallest certified counterexamples:", ""]
             lines += [f"- {e}" for e in r.smallest()]
         lines.append("")
+    lines += occupancy_lines(results)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")
