@@ -56,6 +56,11 @@ def cmd_exact(args: argparse.Namespace) -> int:
     for name, minimum in lagrangian.items():
         values[name] = minimum.value
         inequalities[f"V_star <= {name}"] = compare(result.V_star, minimum.value) <= 0
+    if args.occupancy:
+        from mabsense.reference.occupancy import exact_command_values
+
+        values.update(exact_command_values(spec, args.horizon))
+        inequalities["V_star <= B_occupancy"] = compare(result.V_star, values["B_occupancy"]) <= 0
     if args.json:
         out = {name: _exact_json(v) for name, v in values.items()}
         out["optimal_actions"] = list(result.optimal_actions)
@@ -125,6 +130,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--lagrangian",
         action="store_true",
         help="also the valid Lagrangian (Whittle) bounds B_lagrangian, B_lagrangian_k",
+    )
+    p.add_argument(
+        "--occupancy",
+        action="store_true",
+        help="also the certified occupancy LP bracket B_occupancy_lower <= LP <= B_occupancy",
     )
     p.set_defaults(run=cmd_exact)
 

@@ -140,6 +140,7 @@ __all__ = [
     "Agent",
     "OccupancyBound",
     "OccupancyLP",
+    "exact_command_values",
     "float_policy",
     "occupancy_bound",
     "occupancy_lp",
@@ -682,3 +683,18 @@ def occupancy_bound(
     if compare(lower, upper) > 0:
         raise ArithmeticError("occupancy certificate: primal value above the dual bound")
     return OccupancyBound(upper, lower, found.value, lam, mu, rho, found.rows, found.columns)
+
+
+def exact_command_values(spec: Monitoring, horizon: int) -> dict[str, InfoNumber]:
+    """``mabsense exact --occupancy``: B_occupancy (certified upper) and B_occupancy_lower.
+
+    Raises mabsense.options.UsageError when scipy (HiGHS) is not installed.
+    """
+    from mabsense.options import UsageError
+
+    try:
+        import scipy.optimize  # noqa: F401
+    except ImportError:
+        raise UsageError("--occupancy needs scipy (pip install -e '.[test]')") from None
+    found = occupancy_bound(spec, None, horizon)
+    return {"B_occupancy": found.upper, "B_occupancy_lower": found.lower}

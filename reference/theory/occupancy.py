@@ -340,12 +340,18 @@ def _witness_value(lp: OccupancyLP, witness: list) -> InfoNumber:
 
 
 def certify(verdict: Verdict) -> Counterexample:
-    """A compact witness of LP > V*: the fewest digits whose repaired primal still beats V*."""
+    """A compact witness of LP > V*: the fewest digits whose repaired primal keeps 9/10 of the gap.
+
+    The gap kept is certified against the float primal's exact repair
+    (``verdict.bound.lower``); with 12 digits any certified gap is accepted.
+    """
     lp = _lp(verdict.problem, verdict.horizon)
+    full = verdict.bound.lower - verdict.v_star
     for digits in (1, 2, 3, 4, 6, 9, 12):
         witness = _rounded_shares(verdict, digits)
         lower = _witness_value(lp, witness)
-        if compare(lower, verdict.v_star) > 0:
+        kept = lower - verdict.v_star
+        if compare(kept, full * Fraction(9, 10)) >= 0 or (digits == 12 and sign(kept) > 0):
             return Counterexample(
                 verdict.problem,
                 verdict.horizon,
@@ -538,7 +544,7 @@ def report_section(
         lines.append(
             f"  - {family}, {p.cells} cells, T = {example.horizon}{where}: "
             f"V* = {float(example.v_star):.9f}, certified LP >= {float(example.lower):.9f} "
-            f"(relative gap {float(gap) / float(example.v_star):.3%}); "
+            f"(relative gap >= {float(gap) / float(example.v_star):.3%}); "
             f"prior = {[str(q) for q in p.prior]}, w = {[(str(a), str(b)) for a, b in p.sensed]}, "
             f"q- = {p.q_minus}, q+ = {p.q_plus}, gamma = {p.gamma}, x0 = {p.x0}."
         )
