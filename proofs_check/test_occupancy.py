@@ -11,8 +11,9 @@ reference/theory/occupancy.py):
 * it is at least as tight as the Lagrangian bounds: L(mu^lambda) <= B_k(lambda)
   for every lambda, and the LP's certified lower bound is <= min B_k
   (``test_whittle_multipliers``, ``test_at_least_as_tight_as_lagrangian``);
-* LP = V* exactly with one arm (``test_one_arm_is_exact``) and at t <= 2
-  (``test_two_decisions_are_exact``), as information numbers;
+* LP = V* exactly with one arm (``test_one_arm_is_exact``), at t <= 2
+  (``test_two_decisions_are_exact``) and without re-sensing (one-way rings,
+  ``test_no_resensing_is_exact``), as information numbers;
 * not in general: the stored counterexamples (two cells, three decisions, the
   smallest size the theorems allow) have a certified LP value > V*
   (``test_occupancy_counterexample``).
@@ -22,9 +23,11 @@ Every comparison is certified (``reference.exact.compare``); no float decides.
 
 from __future__ import annotations
 
+import dataclasses
 from fractions import Fraction
 from pathlib import Path
 
+import networkx as nx
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -35,8 +38,15 @@ from mabsense.reference.exact import compare
 from mabsense.reference.model import MOMDP
 from mabsense.reference.occupancy import occupancy_bound, occupancy_lp, whittle_multipliers
 from mabsense.reference.problem_file import load_with_notes
-from mabsense.reference.theory.occupancy import two_step_multipliers, verify
-from mabsense.reference.value_iteration import ValueIteration
+from mabsense.reference.theory.occupancy import (
+    exact_value,
+    no_resense_multipliers,
+    resense_mass,
+    ring_lp,
+    two_step_multipliers,
+    verify,
+)
+from mabsense.reference.value_iteration import ValueIteration, solve
 from mabsense.reference.whittle import lagrangian_minimum, relaxation
 from mabsense.testing.strategies import factored_momdps, momdps, monitoring_problems
 
@@ -174,3 +184,56 @@ def test_counterexample(path: Path) -> None:
     horizon = 2 if path == TWO_CELLS else notes["horizon"]
     found = occupancy_bound(spec, None, horizon, lagrangian=False)
     assert compare(found.upper, _v_star(spec, initial_belief(spec.to_momdp()), horizon)) >= 0
+
+
+@st.composite
+def rings(draw):
+    """Monitoring cells on a one-way ring of 7 (A(x) = {x + 1, x + 2}): no re-sensing for t <= 4."""
+    spec = draw(
+        monitoring_problems(cells=(3, 3), unsensed=draw(st.sampled_from(["stationary", "same"])))
+    )
+    cells = 7
+    pick = lambda values: [values[i % len(values)] for i in range(cells)]  # noqa: E731
+    ring = Monitoring.from_graph(
+        nx.cycle_graph(cells),
+        x0=0,
+        prior=pick(spec.prior),
+        sensed=pick(spec.sensed),
+        unsensed=spec.unsensed,
+        q_minus=spec.q_minus,
+        q_plus=spec.q_plus,
+        gamma=spec.gamma,
+    )
+    return ring, draw(st.integers(1, 4))
+
+
+@settings(max_examples=max(settings().max_examples // 2, 5))
+@given(rings())
+def test_no_resensing_is_exact(case) -> None:
+    """Theorem 3: without re-sensing the explicit dual point gives L(mu) = V* exactly, and any
+    exactly feasible primal has no re-sensing mass."""
+    spec, horizon = case
+    lp = ring_lp(spec, horizon)
+    mu = no_resense_multipliers(lp)
+    lp.check_dual(mu, lp.dual_values(mu))
+    assert lp.dual_bound(mu) == exact_value(lp)
+    rho = lp.repair([[{} for _ in copy.states] for copy in lp.copies])
+    assert resense_mass(lp, rho) == 0
+
+
+def test_ring_values_match_the_joint_model() -> None:
+    """exact_value on the ring's factored belief = value iteration on the joint ring MOMDP."""
+    spec = Monitoring.from_graph(
+        nx.cycle_graph(5),
+        x0=2,
+        prior=[Fraction(k, 7) for k in range(1, 6)],
+        sensed=[(Fraction(1, 10), Fraction(4, 5))] * 5,
+        unsensed="same",
+    )
+    joint = spec.to_momdp()
+    actions = {x: tuple(sorted({(x + 1) % 5, (x + 2) % 5})) for x in range(5)}
+    ring = dataclasses.replace(
+        joint, actions=actions, successor={(x, a): a for x in actions for a in actions[x]}
+    )
+    for horizon in (1, 2, 3):
+        assert exact_value(ring_lp(spec, horizon)) == solve(ring, horizon=horizon).value

@@ -144,6 +144,7 @@ __all__ = [
     "float_policy",
     "occupancy_bound",
     "occupancy_lp",
+    "occupancy_lp_from",
     "whittle_multipliers",
 ]
 
@@ -498,8 +499,25 @@ def occupancy_lp(
         agent = Agent.of(problem)
     else:
         raise TypeError(f"expected a MOMDP or a Monitoring, got {type(problem_or_spec).__name__}")
+    return occupancy_lp_from(arms, agent, x, gamma, horizon)
+
+
+def occupancy_lp_from(
+    arms: Sequence[Arm], agent: Agent, x: Hashable, discount: Fraction, horizon: int
+) -> OccupancyLP:
+    """The occupancy LP of explicit arms and agent (every action must sense an arm).
+
+    Raises ValueError when an action of ``agent`` names no arm or x has no actions.
+    """
+    horizon = check_horizon(horizon)
+    if x not in agent.actions or not agent.actions[x]:
+        raise ValueError(f"x: {x!r} is not an internal state with actions")
+    for y, acts in agent.actions.items():
+        for a in acts:
+            if not 0 <= agent.arm.get(a, -1) < len(arms):
+                raise ValueError(f"agent.arm: action {a!r} of A({y!r}) senses no arm")
     copies = tuple(_build_copy(c, arm, agent, x, horizon) for c, arm in enumerate(arms))
-    return OccupancyLP(copies, agent, gamma, horizon, x)
+    return OccupancyLP(copies, agent, Fraction(discount), horizon, x)
 
 
 def whittle_multipliers(lp: OccupancyLP, lam: Fraction) -> dict[tuple, Fraction]:

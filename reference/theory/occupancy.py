@@ -24,6 +24,23 @@ worth Q*_2(b, a) / M, and L(mu) = V*_2(b).  Weak duality gives LP <= V*,
 (i) of reference/occupancy.py gives LP >= V*.  Checked exactly (L(mu) = V*
 as information numbers) by ``test_two_decisions_are_exact``.
 
+Theorem 3 (no re-sensing).  Let d_c(s) = r_c^s p_c be arm c's factor at
+step s if it was never sensed.  If in every copy c every state (s, y, n) with
+c in A(y) has n = d_c(s) (no arm can be sensed again after its belief was
+moved by its own observation: in particular if no agent path senses an arm
+twice), then LP = V* = the best open-loop value.  Proof: the copy rewards
+are then g(s, a) = gamma^s R_a(d_a(s)), functions of (s, a) alone; with
+mu_c(s, y, a) = g(s, a) (1[a = c] - 1/M) (:func:`no_resense_multipliers`)
+every copy's DP is the best path of sum_s g(s, a_s) / M, so L(mu) is the
+best open-loop value, which a real policy attains: V* <= LP <= L(mu) <= V*.
+The monitoring domain always allows staying (a revisit), so Theorem 3 needs
+another agent: a one-way ring (A(x) = {x + 1, x + 2} mod L, no revisit
+before 2(t - 1) >= L; :func:`ring_lp`); checked exactly by
+``test_no_resensing_is_exact``.  Corollary: if some optimal LP solution puts
+no mass on sensing an arm at a node other than d_c(s), LP = V* (its value is
+then sum g(s, a) pi(s, y, a) <= the open-loop optimum <= V*); so every gap
+needs a re-sensing, which :func:`resense_mass` measures on the float optimum.
+
 Not exact in general.  From two arms and three decisions on, a copy may
 correlate the agent's moves with its own cell's observations, and several
 copies may do so at once with only the marginals pi(s, y, a) shared: with
@@ -63,8 +80,12 @@ __all__ = [
     "Cell",
     "characterise",
     "exact_q_values",
+    "first_sense_nodes",
+    "no_resense_multipliers",
     "occupancy_instance",
     "report_section",
+    "resense_mass",
+    "ring_lp",
     "smallest_counterexample",
     "store",
     "two_step_multipliers",
@@ -73,6 +94,8 @@ __all__ = [
 
 #: "Exact within tolerance" means upper - V* <= TOLERANCE, certified.
 TOLERANCE = Fraction(1, 10**12)
+#: A primal "re-senses" when its mass on sensing at a node other than d_c(s) exceeds this.
+RESENSE_THRESHOLD = 1e-9
 #: Where the occupancy counterexamples are stored (apart from the greedy ones).
 FOLDER = Path("proofs_check") / "counterexamples" / "occupancy"
 
@@ -155,6 +178,68 @@ def two_step_multipliers(lp: OccupancyLP) -> dict[tuple, InfoNumber]:
                     total = total + value
                 mu[(informed, 1, y, a)] = -total
     return mu
+
+
+# -- Theorem 3: no re-sensing ------------------------------------------------------
+
+
+def first_sense_nodes(lp: OccupancyLP) -> list[list[tuple[Fraction, ...]]]:
+    """d_c(s) = r_c^s p_c for every arm c and step s (the factor of a never-sensed arm)."""
+    out = []
+    for arm in lp.arms:
+        nodes = [arm.belief]
+        for _ in range(lp.horizon - 1):
+            nodes.append(arm.rested(nodes[-1]))
+        out.append(nodes)
+    return out
+
+
+def no_resense_multipliers(lp: OccupancyLP) -> dict[tuple, InfoNumber]:
+    """The sum-zero mu of Theorem 3, mu_c(s, y, a) = g(s, a) (1[a = c] - 1/M).
+
+    Raises ValueError when some copy can sense its arm at a node other than d_c(s).
+    """
+    first = first_sense_nodes(lp)
+    for c, copy in enumerate(lp.copies):
+        for st in copy.states:
+            senses = any(lp.agent.arm[a] == c for a, _ in st.moves)
+            if senses and st.node != first[c][st.step]:
+                raise ValueError(f"copy {c} can sense its arm again at step {st.step} (Theorem 3)")
+    m = len(lp.copies)
+    mu: dict[tuple, InfoNumber] = {}
+    for s, y, a in lp.coupling_keys():
+        i = lp.agent.arm[a]
+        g = lp.arms[i].reward(first[i][s]) * lp.discount**s
+        for c in range(m):
+            mu[(c, s, y, a)] = g * (int(i == c) - Fraction(1, m))
+    return mu
+
+
+def resense_mass(lp: OccupancyLP, rho: list[list[dict[Hashable, Fraction]]]) -> Fraction:
+    """The mass of a primal on sensing an arm at a node other than d_c(s) (Corollary), exactly."""
+    first = first_sense_nodes(lp)
+    total = Fraction(0)
+    for c, copy in enumerate(lp.copies):
+        for j, st in enumerate(copy.states):
+            if st.node != first[c][st.step]:
+                total += sum((v for a, v in rho[c][j].items() if lp.agent.arm[a] == c), Fraction(0))
+    return total
+
+
+def ring_lp(spec: Monitoring, horizon: int, steps: tuple[int, ...] = (1, 2)) -> OccupancyLP:
+    """The occupancy LP of ``spec``'s cells on a one-way ring: A(x) = {x + k mod M : k in steps}.
+
+    The graph of ``spec`` is ignored (its cells, chains, sensor and prior are used).
+    """
+    from mabsense.reference.occupancy import Agent, occupancy_lp_from
+    from mabsense.reference.whittle import arms_from_monitoring
+
+    m = spec.cells
+    actions = {x: tuple(sorted({(x + k) % m for k in steps})) for x in range(m)}
+    agent = Agent(
+        actions, {(x, a): a for x in actions for a in actions[x]}, {a: a for a in range(m)}
+    )
+    return occupancy_lp_from(arms_from_monitoring(spec), agent, spec.x0, spec.gamma, horizon)
 
 
 # -- instances -------------------------------------------------------------------
@@ -451,6 +536,8 @@ class Cell:
     theorem: int = 0
     theorem_failures: int = 0
     below: int = 0
+    resensing: int = 0
+    gap_without_resensing: int = 0
     relative: list[float] = field(default_factory=list)
 
     @property
@@ -492,6 +579,9 @@ def characterise(
                     verdict = judge(problem, cell.horizon)
                     _check_theorems(cell, problem)
                     cell.below += compare(verdict.bound.upper, verdict.v_star) < 0
+                    mass = resense_mass(_lp(problem, cell.horizon), verdict.bound.rho)
+                    cell.resensing += mass > RESENSE_THRESHOLD
+                    cell.gap_without_resensing += verdict.gap_certified and mass == 0
                     cell.tried += 1
                     cell.exact += verdict.exact_within_tolerance
                     cell.gaps += verdict.gap_certified
@@ -529,6 +619,10 @@ def report_section(
         "- Theorem 1 (one arm): LP = V* (the copy is the belief MDP itself).",
         "- Theorem 2 (t <= 2 decisions, the state reveals the last action): LP = V*, by an "
         "explicit dual point with L(mu) = V* exactly (Case 1, Case 2, factored MOMDPs).",
+        "- Theorem 3 (no re-sensing: no arm can be sensed again after its own observation "
+        "moved its belief): LP = V* = the best open-loop value, by an explicit dual point; "
+        "every gap needs a re-sensing. The monitoring domain always allows it (staying is "
+        "re-sensing), so Theorem 3 is checked on one-way rings.",
         "- Not exact in general. By Theorems 1-2 a counterexample has at least two cells and "
         "three decisions; certified ones of exactly that size (the largest gap found per "
         "parameter family):",
@@ -555,7 +649,10 @@ def report_section(
         f"Theorems 1-2 on this run's instances: the explicit dual point gave L(mu) = V* exactly "
         f"on {proved} of {sum(c.theorem + c.theorem_failures for c in covered)} (graph, "
         "parameters, T) instances with one cell or T <= 2. The rest, T >= 3 with two or more "
-        "cells:",
+        "cells. *LP optimum re-senses* counts the instances whose (repaired) LP optimum puts "
+        f"mass > {RESENSE_THRESHOLD:.0e} on sensing a cell after its own observation moved "
+        "its belief; by the Corollary of Theorem 3 every gap needs that "
+        f"(gaps without it on this run: {sum(c.gap_without_resensing for c in cells)}).",
         "",
     ]
     rows = []
@@ -572,6 +669,7 @@ def report_section(
                 c.exact,
                 c.gaps,
                 c.undecided,
+                c.resensing,
                 f"{np.mean(rel):.2e}" if rel else "-",
                 f"{max(rel):.2e}" if rel else "-",
             )
@@ -584,6 +682,7 @@ def report_section(
         "exact",
         "gap",
         "undecided",
+        "LP optimum re-senses",
         "mean (LP-V*)/V*",
         "max (LP-V*)/V*",
     ]
