@@ -714,5 +714,8 @@ def exact_command_values(spec: Monitoring, horizon: int) -> dict[str, InfoNumber
         import scipy.optimize  # noqa: F401
     except ImportError:
         raise UsageError("--occupancy needs scipy (pip install -e '.[test]')") from None
-    found = occupancy_bound(spec, None, horizon)
+    try:
+        found = occupancy_bound(spec, None, horizon)
+    except (RuntimeError, ArithmeticError) as error:
+        raise UsageError(f"--occupancy: the LP solve failed ({error})") from None
     return {"B_occupancy": found.upper, "B_occupancy_lower": found.lower}

@@ -70,7 +70,13 @@ from tabulate import tabulate
 
 from mabsense.reference.domains import Monitoring, grid_graph
 from mabsense.reference.exact import ZERO, InfoNumber, compare, ln, sign
-from mabsense.reference.occupancy import OccupancyBound, OccupancyLP, max_q, occupancy_bound
+from mabsense.reference.occupancy import (
+    OccupancyBound,
+    OccupancyLP,
+    max_q,
+    occupancy_bound,
+    occupancy_lp,
+)
 from mabsense.reference.problem_file import dumps, load_with_notes
 from mabsense.reference.theory.random_problems import NumpySource, Source, fraction
 
@@ -330,8 +336,6 @@ class Verdict:
 def judge(problem: Monitoring, horizon: int) -> Verdict:
     """V* (exact, factored) and the certified occupancy bracket at b_0."""
     bound = occupancy_bound(problem, None, horizon, lagrangian=False)
-    from mabsense.reference.occupancy import occupancy_lp
-
     v_star = exact_value(occupancy_lp(problem, None, horizon))
     if compare(bound.upper, v_star) < 0:
         raise AssertionError(f"occupancy bound below V* on {problem}, T={horizon}")
@@ -414,8 +418,6 @@ def decode(data: dict[str, str]) -> InfoNumber:
 
 
 def _lp(problem: Monitoring, horizon: int) -> OccupancyLP:
-    from mabsense.reference.occupancy import occupancy_lp
-
     return occupancy_lp(problem, None, horizon)
 
 
