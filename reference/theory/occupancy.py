@@ -737,14 +737,17 @@ def check_occupancy(seed: int, instances: int, folder: Path | None, show: bool) 
     valid.failures = sum(c.below for c in cells)
     theorems = ClaimResult(
         "occupancy/theorems",
-        "Occupancy LP = V* with one arm (Theorem 1) and at T <= 2 (Theorem 2)",
+        "Occupancy LP = V* with one arm (Theorem 1), at T <= 2 (Theorem 2) and without "
+        "re-sensing (Theorem 3)",
         "ours (reference/theory/occupancy.py), issue 12",
-        "the explicit dual point of each theorem evaluated exactly; L(mu) = V* as "
-        "information numbers",
+        "the explicit dual point of each theorem evaluated exactly, L(mu) = V* as information "
+        "numbers: Theorems 1-2 on the characterisation instances with one cell or T <= 2, "
+        "Theorem 3 on random one-way rings of 7 cells (A(x) = {x + 1, x + 2}) at T = 1..4",
         claimed=False,
     )
-    theorems.tried = sum(c.theorem + c.theorem_failures for c in cells)
-    theorems.failures = sum(c.theorem_failures for c in cells)
+    ring_ok, ring_tried = check_rings(np.random.default_rng([seed, 12, 98]), per_cell)
+    theorems.tried = sum(c.theorem + c.theorem_failures for c in cells) + ring_tried
+    theorems.failures = sum(c.theorem_failures for c in cells) + ring_tried - ring_ok
     general = ClaimResult(
         "occupancy/general",
         "Occupancy LP = V* in general",
@@ -768,6 +771,30 @@ def check_occupancy(seed: int, instances: int, folder: Path | None, show: bool) 
     )
     general.section = section  # type: ignore[attr-defined]
     return [valid, theorems, general]
+
+
+def check_rings(rng: np.random.Generator, instances: int) -> tuple[int, int]:
+    """Theorem 3 on random one-way rings of 7 cells at T = 1..4: (exact, tried)."""
+    source = NumpySource(rng)
+    ok = tried = 0
+    for i in range(instances):
+        family = tuple(FAMILIES)[i % len(FAMILIES)]
+        base = occupancy_instance(source, "path 2", family)
+        spec = Monitoring.from_graph(
+            nx.cycle_graph(7),
+            x0=0,
+            prior=[fraction(source) for _ in range(7)],
+            sensed=[base.sensed[k % 2] for k in range(7)],
+            unsensed=base.unsensed,
+            q_minus=base.q_minus,
+            q_plus=base.q_plus,
+            gamma=base.gamma,
+        )
+        for horizon in range(1, 5):
+            lp = ring_lp(spec, horizon)
+            tried += 1
+            ok += lp.dual_bound(no_resense_multipliers(lp)) == exact_value(lp)
+    return ok, tried
 
 
 def occupancy_lines(results: list) -> list[str]:
