@@ -689,6 +689,17 @@ def report_section(
         "max (LP-V*)/V*",
     ]
     lines += [tabulate(rows, headers=headers, tablefmt="github"), ""]
+    lines += ["Per parameter family, over every row above (T >= 3, two or more cells):", ""]
+    for family in dict.fromkeys(c.family for c in cells):
+        rows_f = [c for c in cells if c.family == family and not c.theorem + c.theorem_failures]
+        rel = [r for c in rows_f for r in c.relative]
+        gaps = sum(c.gaps for c in rows_f)
+        lines.append(
+            f"- {family}: certified gap on {gaps} of {sum(c.tried for c in rows_f)} instances, "
+            f"exact on {sum(c.exact for c in rows_f)}; mean relative gap "
+            f"{np.mean(rel) if rel else 0:.2e}, largest {max(rel, default=0):.2e}."
+        )
+    lines.append("")
     return lines
 
 
