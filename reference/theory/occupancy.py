@@ -452,22 +452,24 @@ def certify(verdict: Verdict) -> Counterexample:
 
 def smallest_counterexample(
     rng: np.random.Generator, tries: int = 200, family: str = "Case 1, any parameters"
-) -> tuple[Counterexample | None, int]:
-    """The first certified gap on two cells at three decisions (the smallest size possible).
+) -> tuple[Counterexample | None, int, int]:
+    """A certified gap on two cells at three decisions (the smallest size possible).
 
     Theorems 1 and 2 rule out one arm and t <= 2.  Among the gaps found in
     ``tries`` seeded instances the one with the largest certified gap is
-    kept.  Returns (counterexample or None, instances tried).
+    kept.  Returns (counterexample or None, instances tried, certified gaps).
     """
     source = NumpySource(rng)
     best: Counterexample | None = None
+    gaps = 0
     for _ in range(tries):
         verdict = judge(occupancy_instance(source, "path 2", family), 3)
         if verdict.gap_certified:
+            gaps += 1
             found = certify(verdict)
             if best is None or compare(found.lower - found.v_star, best.lower - best.v_star) > 0:
                 best = found
-    return best, tries
+    return best, tries, gaps
 
 
 def file_name(example: Counterexample) -> str:
@@ -721,11 +723,11 @@ def check_occupancy(seed: int, instances: int, folder: Path | None, show: bool) 
 
     examples = []
     for i, family in enumerate(tqdm(FAMILIES, desc="occupancy: smallest gap", disable=not show)):
-        found, tried = smallest_counterexample(
+        found, tried, gaps = smallest_counterexample(
             np.random.default_rng([seed, 12, i]), max(2 * instances // 3, 1), family
         )
         path = store(found, Path(folder) / "occupancy") if found and folder is not None else None
-        examples.append((family, found, path, tried))
+        examples.append((family, found, path, tried, gaps))
     per_cell = max(2, instances // 12)
     total = sum(len(FAMILIES) * top for _, top in PLAN)
     cells = list(
@@ -764,13 +766,17 @@ def check_occupancy(seed: int, instances: int, folder: Path | None, show: bool) 
         "Occupancy LP = V* in general",
         "the issue's question (issue 12)",
         "certified gap (an exactly feasible primal of exact value > V*) on random two-cell "
-        "instances at T = 3, the smallest size Theorems 1-2 allow",
+        "instances at T = 3 (the smallest size Theorems 1-2 allow) and on the "
+        "characterisation instances with T >= 3 and two or more cells",
         claimed=False,
     )
-    for family, found, path, tried in examples:
+    wide = [c for c in cells if not c.theorem + c.theorem_failures]
+    general.tried = sum(c.tried for c in wide)
+    general.failures = sum(c.gaps for c in wide)
+    for family, found, path, tried, gaps in examples:
         general.tried += tried
+        general.failures += gaps
         if found is not None:
-            general.failures += 1
             where = f" (`{path.as_posix()}`)" if path is not None else ""
             gap = found.lower - found.v_star
             general.examples.append(
@@ -778,7 +784,7 @@ def check_occupancy(seed: int, instances: int, folder: Path | None, show: bool) 
                 f"relative gap {float(gap) / float(found.v_star):.3%}"
             )
     section = report_section(
-        cells, [(f, e, p) for f, e, p, _ in examples], "the command at the top of this report"
+        cells, [(f, e, p) for f, e, p, _, _ in examples], "the command at the top of this report"
     )
     general.section = section  # type: ignore[attr-defined]
     return [valid, theorems, general]
