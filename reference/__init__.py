@@ -3,6 +3,7 @@
 Modules, one idea each: ``exact`` (numbers and certified comparison), ``model``
 (the MOMDP), ``belief`` (eq. 1), ``information`` (eq. 2), ``value_iteration``
 (eq. 3), ``relaxations`` (eqs. 4-6), ``whittle`` (the Lagrangian bound),
+``occupancy`` (the occupancy LP bound and its certificate),
 ``domains`` (monitoring on grids and graphs), ``problem_file`` (JSON),
 ``limits`` (size estimates), and the subpackage ``theory`` (the checkers of the
 paper's claims, random problems, counterexamples, the theory report).
