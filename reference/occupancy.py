@@ -213,6 +213,7 @@ def _build_copy(c: int, arm: Arm, agent: Agent, x: Hashable, horizon: int) -> _C
     index: dict[tuple[int, Hashable, tuple[Fraction, ...]], int] = {(0, x, arm.belief): 0}
     keys = [(0, x, arm.belief)]
     moves: list[tuple] = []
+    columns = 0
     i = 0
     while i < len(keys):
         s, y, n = keys[i]
@@ -233,9 +234,10 @@ def _build_copy(c: int, arm: Arm, agent: Agent, x: Hashable, horizon: int) -> _C
             out.append((a, tuple((p, j) for j, p in nxt)))
         moves.append(tuple(out))
         i += 1
-        if len(keys) * 8 > MAX_COLUMNS * 4:
+        columns += len(out)
+        if columns > MAX_COLUMNS:
             raise ValueError(
-                f"horizon: the occupancy LP at horizon {horizon} has more than "
+                f"horizon: copy {c} of the occupancy LP at horizon {horizon} has more than "
                 f"{MAX_COLUMNS} columns; the exact reference refuses it"
             )
     states = tuple(_State(s, y, n, mv) for (s, y, n), mv in zip(keys, moves, strict=True))

@@ -171,3 +171,12 @@ def test_cli_exact_occupancy(capsys: pytest.CaptureFixture) -> None:
     assert out["B_occupancy_lower"]["float"] <= out["B_occupancy"]["float"] + 1e-12
     found = occupancy_bound(load(EXAMPLE), None, 2)
     assert out["B_occupancy"]["exact"] == str(found.upper)
+
+
+def test_too_large_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An LP above MAX_COLUMNS is refused with a one-line error naming the horizon."""
+    import mabsense.reference.occupancy as occupancy
+
+    monkeypatch.setattr(occupancy, "MAX_COLUMNS", 20)
+    with pytest.raises(ValueError, match="horizon: copy 0 of the occupancy LP"):
+        occupancy.occupancy_lp(CASES["2x2-case1"], None, 3)
