@@ -36,10 +36,11 @@ best open-loop value, which a real policy attains: V* <= LP <= L(mu) <= V*.
 The monitoring domain always allows staying (a revisit), so Theorem 3 needs
 another agent: a one-way ring (A(x) = {x + 1, x + 2} mod L, no revisit
 before 2(t - 1) >= L; :func:`ring_lp`); checked exactly by
-``test_no_resensing_is_exact``.  Corollary: if some optimal LP solution puts
-no mass on sensing an arm at a node other than d_c(s), LP = V* (its value is
-then sum g(s, a) pi(s, y, a) <= the open-loop optimum <= V*); so every gap
-needs a re-sensing, which :func:`resense_mass` measures on the float optimum.
+``test_no_resensing_is_exact``.  We have no proof of the converse (that a
+gap needs the LP optimum to re-sense: a primal without re-sensing still has
+pi mixing agent paths that re-sense some other arm, where R_c(d_c(s)) is not
+the real reward); :func:`resense_mass` measures it on the LP optimum, as an
+observation.
 
 Not exact in general.  From two arms and three decisions on, a copy may
 correlate the agent's moves with its own cell's observations, and several
@@ -222,7 +223,7 @@ def no_resense_multipliers(lp: OccupancyLP) -> dict[tuple, InfoNumber]:
 
 
 def resense_mass(lp: OccupancyLP, rho: list[list[dict[Hashable, Fraction]]]) -> Fraction:
-    """The mass of a primal on sensing an arm at a node other than d_c(s) (Corollary), exactly."""
+    """The exact mass of a primal on sensing an arm at a node other than d_c(s)."""
     first = first_sense_nodes(lp)
     total = Fraction(0)
     for c, copy in enumerate(lp.copies):
@@ -624,9 +625,9 @@ def report_section(
         "- Theorem 2 (t <= 2 decisions, the state reveals the last action): LP = V*, by an "
         "explicit dual point with L(mu) = V* exactly (Case 1, Case 2, factored MOMDPs).",
         "- Theorem 3 (no re-sensing: no arm can be sensed again after its own observation "
-        "moved its belief): LP = V* = the best open-loop value, by an explicit dual point; "
-        "every gap needs a re-sensing. The monitoring domain always allows it (staying is "
-        "re-sensing), so Theorem 3 is checked on one-way rings.",
+        "moved its belief): LP = V* = the best open-loop value, by an explicit dual point. "
+        "The monitoring domain always allows re-sensing (staying), so Theorem 3 is checked "
+        "on one-way rings.",
         "- Not exact in general. By Theorems 1-2 a counterexample has at least two cells and "
         "three decisions; certified ones of exactly that size (the largest gap found per "
         "parameter family):",
@@ -655,8 +656,8 @@ def report_section(
         "parameters, T) instances with one cell or T <= 2. The rest, T >= 3 with two or more "
         "cells. *LP optimum re-senses* counts the instances whose (repaired) LP optimum puts "
         f"mass > {RESENSE_THRESHOLD:.0e} on sensing a cell after its own observation moved "
-        "its belief; by the Corollary of Theorem 3 every gap needs that "
-        f"(gaps without it on this run: {sum(c.gap_without_resensing for c in cells)}).",
+        "its belief (an observation, not a theorem: certified gaps on this run whose LP "
+        f"optimum does not re-sense: {sum(c.gap_without_resensing for c in cells)}).",
         "",
     ]
     rows = []
