@@ -51,9 +51,10 @@ one backward pass per cell over its (s, y, n) states.  (V, mu) is a feasible
 point of the LP dual (min sum_c V_c(0, x, p_c) s.t. every constraint of the
 max above; the V of (O4) is its smallest choice for the given mu), so
 L(mu) >= LP optimum for EVERY mu with sum_c mu_c = 0 (weak duality), and
-min_mu L(mu) = LP optimum (strong duality).  mu may be rescaled by any
-positive factor per (s, y, a) only together with every c (it must stay
-sum-zero); the fast solver's mu(s, y, a) per cell are these.
+min_mu L(mu) = LP optimum (strong duality).  A parametrisation
+mu_c(s, y, a) = k(s, y, a) mu'_c(s, y, a) with fixed k > 0 (e.g. gamma^s) spans
+the same bounds; only sum_c mu_c(s, y, a) = 0 is required.  The fast solver's
+multipliers mu(s, y, a) per cell are these.
 
 Claim: V*_t(b) <= LP optimum <= L(mu) for every sum-zero mu, and
 LP optimum <= B_k(lambda) <= B(lambda) of reference/whittle.py for every
