@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from mabsense.cli import main
+from mabsense.reference.exact import InfoNumber
 from mabsense.reference.problem_file import load
 from mabsense.reference.relaxations import bounds
 
@@ -19,7 +20,7 @@ def test_json_output(capsys: pytest.CaptureFixture) -> None:
     expected = bounds(load(EXAMPLE).to_momdp(), horizon=2)
     for key in KEYS:
         assert set(out[key]) == {"exact", "float"}
-        assert out[key]["exact"] == str(getattr(expected, key))
+        assert InfoNumber.parse(out[key]["exact"]) == getattr(expected, key)
         assert out[key]["float"] == pytest.approx(float(getattr(expected, key)), abs=1e-15)
     assert out["optimal_actions"] == [1]
     assert out["greedy_action"] == 0
@@ -87,9 +88,9 @@ def test_lagrangian_bounds(capsys: pytest.CaptureFixture) -> None:
     spec = load(EXAMPLE)
     for key, variant in (("B_lagrangian", "plain"), ("B_lagrangian_k", "k")):
         minimum = lagrangian_minimum(spec, None, 2, variant)
-        assert out[key]["exact"] == str(minimum.value)
+        assert InfoNumber.parse(out[key]["exact"]) == minimum.value
         lam = Fraction(out["lagrangian_lambda"][key])
-        assert str(lagrangian_bound(spec, None, 2, lam, variant)) == out[key]["exact"]
+        assert lagrangian_bound(spec, None, 2, lam, variant) == InfoNumber.parse(out[key]["exact"])
         assert out["inequalities"][f"V_star <= {key}"] is True
     assert out["inequalities"]["V_star <= V_u_greedy"] is False
     assert main(["exact", EXAMPLE, "-T", "2", "--lagrangian"]) == 0

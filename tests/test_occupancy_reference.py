@@ -170,7 +170,7 @@ def test_cli_exact_occupancy(capsys: pytest.CaptureFixture) -> None:
     assert out["B_occupancy"]["float"] >= out["V_star"]["float"] - 1e-12
     assert out["B_occupancy_lower"]["float"] <= out["B_occupancy"]["float"] + 1e-12
     found = occupancy_bound(load(EXAMPLE), None, 2)
-    assert out["B_occupancy"]["exact"] == str(found.upper)
+    assert InfoNumber.parse(out["B_occupancy"]["exact"]) == found.upper
 
 
 def test_too_large_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:

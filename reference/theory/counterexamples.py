@@ -154,6 +154,7 @@ def verify(path: str | Path) -> Counterexample:
     for claim, entry in recorded.items():
         if claim not in violated:
             raise AssertionError(f"{path}: claim {claim} is not violated")
-        if str(violated[claim]) != entry["gap_exact"]:
+        # by value: the printed form depends on the coprime basis of the computation
+        if violated[claim] != InfoNumber.parse(entry["gap_exact"]):
             raise AssertionError(f"{path}: {claim} gap {violated[claim]} != {entry['gap_exact']}")
     return Counterexample(problem, horizon, values, violated)
