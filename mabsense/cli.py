@@ -25,6 +25,7 @@ __all__ = ["main"]
 #: The modules that own subcommands, in the order of ``mabsense --help``.
 COMMAND_MODULES = (
     "mabsense.reference.cli",
+    "mabsense.reference.certify.cli",
     "mabsense.fast.search.cli",
     "mabsense.fast.experiments.cli",
 )

@@ -1,0 +1,163 @@
+"""Ball arithmetic (python-flint's arb): enclosures of Q*(b0, a) at any precision.
+
+The same recursion as the float kernels (module ``kernels``), evaluated with arb balls
+at ``precision`` bits: arb's operations and its ``log`` are rigorous (every ball
+contains the exact result of the exact operation on any points of the input balls),
+so the ball of Q*(b0, a) contains the exact value, and its radius shrinks like
+2^-precision.  It is the proof-grade check of the float kernels
+(tests/test_certify.py::test_float_kernel_agrees_with_arb) and the refinement used
+where two float enclosures overlap (module ``certificate``).
+
+Inputs are the exact Fractions of the problem (arb(n) / d), so no float enters.
+Repeated factored beliefs are memoised: the belief at depth d in cell x is a function
+of the sensing history of each touched cell (the depths and observations of its
+sensings), so (x, d, those histories) keys a value exactly.  In Case 1 (r = identity)
+the depths do not matter and are dropped from the key, so transposed histories
+(sense i then j, or j then i, ending in the same cell) share one node.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from fractions import Fraction
+
+from mabsense.reference.certify.model import rest_powers
+from mabsense.reference.domains import Monitoring, chain_kernel
+from mabsense.reference.value_iteration import check_horizon
+
+__all__ = ["BallSearch", "ball_q_values"]
+
+
+class BallSearch:
+    """Exhaustive search of eq. (3) with arb balls at ``precision`` bits on one problem.
+
+    One instance serves one (problem, horizon, precision); :meth:`q_value` may be
+    called for several root actions and shares the memo between them.
+    """
+
+    def __init__(self, spec: Monitoring, horizon: int, precision: int) -> None:
+        from flint import arb, ctx
+
+        self.spec = spec
+        self.horizon = check_horizon(horizon)
+        self.precision = precision
+        self._ctx = ctx
+        old = ctx.prec
+        ctx.prec = precision
+        try:
+            ball = lambda q: arb(Fraction(q).numerator) / Fraction(q).denominator  # noqa: E731
+            self._arb = arb
+            self.prior = [ball(p) for p in spec.prior]
+            self.sensed = [tuple(ball(v) for v in spec.sensed[i]) for i in range(spec.cells)]
+            self.rest = [
+                [tuple(ball(v) for v in pair) for pair in rest_powers(spec.rest_chain(i), horizon)]
+                for i in range(spec.cells)
+            ]
+            self.like = [
+                [ball(1 - spec.q_minus), ball(spec.q_plus)],
+                [ball(spec.q_minus), ball(1 - spec.q_plus)],
+            ]
+            self.noise = [self._entropy(ball(spec.q_minus)), self._entropy(ball(spec.q_plus))]
+            self.gamma = ball(spec.gamma)
+        finally:
+            ctx.prec = old
+        self.stationary = all(
+            chain_kernel(spec.rest_chain(i)) == ((1, 0), (0, 1)) for i in range(spec.cells)
+        )
+        self._memo: dict = {}
+        self.nodes = 0
+
+    # -- one cell ----------------------------------------------------------------
+    def _entropy(self, x: object) -> object:
+        zero = self._arb(0)
+        terms = [x, 1 - x]
+        total = zero
+        for t in terms:
+            if t.is_zero():
+                continue
+            total -= t * t.log()
+        return total
+
+    @staticmethod
+    def _xlogx(x: object) -> object:
+        return x * x.log() if not x.is_zero() else x
+
+    def _marginal(self, c: int, p: object, age: int) -> object:
+        r0, r1 = self.rest[c][age]
+        return (1 - p) * r0 + p * r1
+
+    def _sense(self, c: int, q: object) -> tuple[object, object, list]:
+        """(s, R, [(eta_z, posterior_z)]) of sensing cell c whose marginal is q."""
+        w01, w11 = self.sensed[c]
+        s = (1 - q) * w01 + q * w11
+        branches = []
+        entropy = self._arb(0)
+        for z in (0, 1):
+            l0, l1 = self.like[z]
+            eta = (1 - s) * l0 + s * l1
+            if eta.is_zero():
+                continue
+            entropy -= self._xlogx(eta)
+            branches.append((z, eta, s * l1 / eta))
+        noise = (1 - s) * self.noise[0] + s * self.noise[1]
+        return s, entropy - noise, branches
+
+    # -- the recursion -------------------------------------------------------------
+    def _state_key(self, x: int, d: int, cells: dict) -> tuple:
+        if self.stationary:
+            hist = tuple(sorted((c, tuple(z for _, z in h)) for c, (_, _, h) in cells.items()))
+            return (x, d, hist)
+        return (x, d, tuple(sorted((c, h) for c, (_, _, h) in cells.items())))
+
+    def _q(self, x: int, a: int, d: int, cells: dict) -> object:
+        """Q*_h(b, a) at the belief given by ``cells`` (touched cell -> (p, t, history))."""
+        self.nodes += 1
+        if a in cells:
+            p, t, history = cells[a]
+            q = self._marginal(a, p, d - t)
+        else:
+            p, history = self.prior[a], ()
+            q = self._marginal(a, p, d)
+        _, reward, branches = self._sense(a, q)
+        h = self.horizon - d
+        if h == 1:
+            return reward
+        future = self._arb(0)
+        for z, eta, post in branches:
+            child = dict(cells)
+            child[a] = (post, d + 1, (*history, (d, z)))
+            future += eta * self._value(a, d + 1, child)
+        return reward + self.gamma * future
+
+    def _value(self, x: int, d: int, cells: dict) -> object:
+        key = self._state_key(x, d, cells)
+        found = self._memo.get(key)
+        if found is None:
+            qs = [self._q(x, a, d, cells) for a in self.spec.actions(x)]
+            found = qs[0]
+            for q in qs[1:]:
+                found = found.max(q)  # arb's max: a ball containing max(x, y)
+            self._memo[key] = found
+        return found
+
+    def q_value(self, action: int) -> object:
+        """The arb ball of Q*_T(b0, action)."""
+        if action not in self.spec.actions(self.spec.x0):
+            raise ValueError(
+                f"action {action!r} is not in A(x0) = {self.spec.actions(self.spec.x0)}"
+            )
+        old = self._ctx.prec
+        self._ctx.prec = self.precision
+        try:
+            return self._q(self.spec.x0, action, 0, {})
+        finally:
+            self._ctx.prec = old
+
+
+def ball_q_values(
+    spec: Monitoring, horizon: int, precision: int, actions: Iterable[int] | None = None
+) -> dict[int, object]:
+    """{a: arb ball of Q*_T(b0, a)} for the given root actions (default A(x0))."""
+    search = BallSearch(spec, horizon, precision)
+    chosen = spec.actions(spec.x0) if actions is None else tuple(actions)
+    return {a: search.q_value(a) for a in chosen}
