@@ -120,6 +120,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     folder = reports_folder(args.reports, args.full, args.results)
     for path in write_reports(records, _report_meta(meta), folder):
         print(f"wrote {path}")
+    if args.certify:
+        from mabsense.fast.experiments.certify import certify_results
+
+        command = portable_command("mabsense reproduce", args.argv)
+        for path in certify_results(
+            args.results,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            reports=args.reports,
+            progress=not args.quiet,
+            command=command,
+        ):
+            print(f"wrote {path}")
     return 0
 
 
@@ -182,6 +195,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder of the reports (default: reports with --full, else RESULTS/reports)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--certify",
+        action="store_true",
+        help="then certify the stored decisions (certified.md; see mabsense certify --results)",
+    )
     p.set_defaults(run=cmd_reproduce)
 
     p = sub.add_parser("report", help="rewrite the reports from stored results alone")

@@ -140,6 +140,72 @@ class BallSearch:
             self._memo[key] = found
         return found
 
+    def _greedy(self, d: int, h: int, cells: dict, actions: tuple[int, ...]) -> object:
+        """V^{pi_G}_h of the relaxation with the fixed action set ``actions`` (arb)."""
+        if h == 0:
+            return self._arb(0)
+        key = ("greedy", actions, h, *self._state_key(-1, d, cells))
+        found = self._memo.get(key)
+        if found is not None:
+            return found
+        options = []
+        for c in actions:
+            if c in cells:
+                p, t, history = cells[c]
+                q = self._marginal(c, p, d - t)
+            else:
+                p, history = self.prior[c], ()
+                q = self._marginal(c, p, d)
+            _, reward, branches = self._sense(c, q)
+            options.append((c, reward, branches, history))
+        best = max(range(len(options)), key=lambda i: float(options[i][1].mid()))
+        top = options[best][1]
+        for i, option in enumerate(options):
+            if i != best and not option[1].upper() < top.lower():
+                raise ArithmeticError(
+                    f"greedy choice between cells {options[best][0]} and {option[0]} is not "
+                    f"separated at {self.precision} bits"
+                )
+        c, reward, branches, history = options[best]
+        future = self._arb(0)
+        for z, eta, post in branches:
+            child = dict(cells)
+            child[c] = (post, d + 1, (*history, (d, z)))
+            future += eta * self._greedy(d + 1, h - 1, child, actions)
+        found = reward + self.gamma * future
+        self._memo[key] = found
+        return found
+
+    def relaxed_greedy_value(self, radius: int | None) -> object:
+        """The arb ball of V^{pi_G}_T(b0) of P_u (radius None) or of the relaxation whose
+        action set is the cells within graph distance ``radius`` of x0 (P_k, k = radius - 1).
+
+        Every greedy choice must be separated at this precision (ArithmeticError if not).
+        """
+        import networkx as nx
+
+        x0 = self.spec.x0
+        if radius is None:
+            actions = tuple(range(self.spec.cells))
+        else:
+            near = nx.single_source_shortest_path_length(self.spec.graph, x0, cutoff=radius)
+            actions = tuple(sorted(near))
+        old = self._ctx.prec
+        self._ctx.prec = self.precision
+        try:
+            return self._greedy(0, self.horizon, {}, actions)
+        finally:
+            self._ctx.prec = old
+
+    def value(self) -> object:
+        """The arb ball of V*_T(b0)."""
+        old = self._ctx.prec
+        self._ctx.prec = self.precision
+        try:
+            return self._value(self.spec.x0, 0, {})
+        finally:
+            self._ctx.prec = old
+
     def q_value(self, action: int) -> object:
         """The arb ball of Q*_T(b0, action)."""
         if action not in self.spec.actions(self.spec.x0):

@@ -26,15 +26,17 @@ import numpy as np
 from mabsense.reference.certify.arms import arm_trees
 from mabsense.reference.certify.exact_mode import BOUND_NAMES
 from mabsense.reference.certify.kernels import (
+    _difference,
     _relaxed,
     likelihood_bounds,
     posterior_bounds,
     root_tables,
+    scale_bounds,
 )
 from mabsense.reference.certify.model import IntervalModel
-from mabsense.reference.certify.rounding import add_dn, add_up, mul_dn, mul_up
+from mabsense.reference.certify.rounding import add_dn, add_up, mul_dn, mul_up, sub_up
 
-__all__ = ["RootBound", "root_bound"]
+__all__ = ["RootBound", "root_bound", "root_difference"]
 
 
 @dataclass(frozen=True)
@@ -106,3 +108,63 @@ def root_bound(model: IntervalModel, name: str) -> RootBound:
     lo = max(v[0] for v in per_action.values())
     hi = max(v[1] for v in per_action.values())
     return RootBound(name, (lo, hi), per_action, int(budget[0]))
+
+
+def root_difference(
+    model: IntervalModel, name: str, optimal: int, q_values: dict[int, tuple[float, float]]
+) -> tuple[float, float]:
+    """Enclosure of U(b0) - V*(b0) for ``pu`` or ``pk``, with shared steps cancelled.
+
+    For each root action a, U(b0, a) - Q*(b0, a) = gamma sum_z p(z | b0, a) D(tau(b0, a, z))
+    with D the greedy-minus-optimal difference at the child (``kernels._difference``:
+    exactly 0 where the greedy policy tree of the relaxation is the optimal tree of P).
+    With a* = ``optimal`` the certified (unique) optimal action and Q_a = Q*(b0, a),
+
+        U(b0) - V*(b0) = max_a (U(b0, a) - Q_a) + (Q_a - Q_a*)  in
+        [Delta_a*, max_a (Delta_a + min(0, Q_a - Q_a*))],
+
+    as Q_a <= Q_a* for every a.  So [0, 0] certifies U(b0) = V*(b0) exactly.
+    ``q_values`` are the enclosures of the Q_a.  Requires T >= 2.
+    """
+    if name not in ("pu", "pk"):
+        raise ValueError(f"bound: the difference applies to pu and pk, not {name!r}")
+    km = model.kernel
+    spec, horizon = model.spec, model.horizon
+    if horizon < 2:
+        raise ValueError("horizon: the difference needs T >= 2")
+    prior = km.prior
+    m = prior.shape[0]
+    table = root_tables(km, prior)
+    p = prior.copy()
+    t = np.zeros(m, dtype=np.int64)
+    touched = np.zeros(m, dtype=np.int64)
+    scratch = np.empty((horizon + 1, m, 4))
+    qbuf = np.empty((horizon + 1, km.actions.shape[1], 2))
+    counts = np.zeros(1, dtype=np.int64)
+    budget = np.zeros(1, dtype=np.int64)
+    h = horizon - 1
+    deltas: dict[int, tuple[float, float]] = {}
+    for a in spec.actions(spec.x0):
+        s_lo, s_hi = table[a, 0, 0], table[a, 0, 1]
+        if name == "pk":
+            cells = np.flatnonzero(km.distance[a] <= h).astype(np.int64)
+        else:
+            cells = np.arange(m, dtype=np.int64)
+        acc_lo, acc_hi = 0.0, 0.0
+        for z in (0, 1):
+            e_lo, e_hi = likelihood_bounds(km, z, s_lo, s_hi)
+            if e_hi <= 0.0:
+                continue
+            post = posterior_bounds(km, z, s_lo, s_hi)
+            old = (p[a, 0], p[a, 1], t[a])
+            p[a, 0], p[a, 1], t[a], touched[a] = post[0], post[1], 1, 1
+            args = (km, p, t, touched, table, cells, len(cells), int(a), 1, h, scratch, qbuf)
+            d_lo, d_hi = _difference(*args, counts, budget)
+            p[a, 0], p[a, 1], t[a], touched[a] = old[0], old[1], old[2], 0
+            part = scale_bounds(e_lo, e_hi, d_lo, d_hi)
+            acc_lo, acc_hi = add_dn(acc_lo, part[0]), add_up(acc_hi, part[1])
+        deltas[a] = scale_bounds(km.gamma[0], km.gamma[1], acc_lo, acc_hi)
+    star = q_values[optimal]
+    lo = deltas[optimal][0]
+    hi = max(add_up(deltas[a][1], min(0.0, sub_up(q_values[a][1], star[0]))) for a in deltas)
+    return lo, hi

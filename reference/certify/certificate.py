@@ -248,37 +248,51 @@ def _interval_root(spec: Monitoring, horizon: int, model: IntervalModel | None):
 def _bound_verdict(
     spec: Monitoring,
     horizon: int,
-    model: object,
+    model: IntervalModel,
     name: str,
     v_star: Enclosure,
+    q: dict[int, Enclosure],
+    optimal: tuple[int, ...],
     exact_v: Callable[[], InfoNumber | None],
     exact_bound: Callable[[Monitoring, int, str], InfoNumber],
 ) -> BoundVerdict:
-    from mabsense.reference.certify.bounds import root_bound
+    """The verdict of one root bound (module docstring, step 3)."""
+    from mabsense.reference.certify.bounds import root_bound, root_difference
 
     found = root_bound(model, name)
     value = Enclosure.of(found.value)
-    args = (name, value)
+
+    def verdict(kind: str, how: str) -> BoundVerdict:
+        return BoundVerdict(name, value, kind, how, found.uncertified_choices)
+
     if value.hi < v_star.lo:
-        return BoundVerdict(*args, "below", "enclosures", found.uncertified_choices)
+        return verdict("below", "enclosures")
     if value.lo > v_star.hi:
-        return BoundVerdict(*args, "above", "enclosures", found.uncertified_choices)
+        return verdict("above", "enclosures")
     if horizon == 1 or (name == "pk" and horizon == 2):
-        return BoundVerdict(*args, "equal", "construction", found.uncertified_choices)
+        return verdict("equal", "construction")
+    if name in ("pu", "pk") and len(optimal) == 1:
+        pairs = {a: (e.lo, e.hi) for a, e in q.items()}
+        lo, hi = root_difference(model, name, optimal[0], pairs)
+        if lo > 0.0:
+            return verdict("above", "difference")
+        if hi < 0.0:
+            return verdict("below", "difference")
+        if lo == 0.0 and hi == 0.0:
+            return verdict("equal", "identical policy trees")
     if name.startswith("whittle") or horizon == 2:
-        return BoundVerdict(*args, "valid", "theorem", found.uncertified_choices)
+        return verdict("valid", "theorem")
     v = exact_v()
     if v is None:
-        return BoundVerdict(*args, "undecided", "no exact mode", found.uncertified_choices)
+        return verdict("undecided", "no exact mode")
     try:
         bound = exact_bound(spec, horizon, name)
     except ExactModeUnavailable:
-        return BoundVerdict(*args, "undecided", "no exact mode", found.uncertified_choices)
+        return verdict("undecided", "no exact mode")
     if not value.contains(bound):
         raise ArithmeticError(f"{name}: the exact root bound {bound} lies outside {value}")
     c = compare(bound, v)
-    verdict = "below" if c < 0 else "above" if c > 0 else "equal"
-    return BoundVerdict(*args, verdict, "exact", found.uncertified_choices)
+    return verdict("below" if c < 0 else "above" if c > 0 else "equal", "exact")
 
 
 def certify(
@@ -343,7 +357,9 @@ def certify(
             if not set(optimal) <= set(candidates):
                 raise ArithmeticError(f"exact optimal set {optimal} is not within {candidates}")
     verdicts = {
-        name: _bound_verdict(spec, horizon, model, name, v_star, exact_value, exact_bound)
+        name: _bound_verdict(
+            spec, horizon, model, name, v_star, q, tuple(optimal), exact_value, exact_bound
+        )
         for name in bounds
     }
     return Certificate(

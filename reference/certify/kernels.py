@@ -62,7 +62,13 @@ from mabsense.reference.certify.rounding import (
     sub_up,
 )
 
-__all__ = ["CANDIDATE_BUDGET", "exhaustive_root", "relaxed_greedy_root"]
+__all__ = [
+    "CANDIDATE_BUDGET",
+    "exhaustive_root",
+    "greedy_minus_optimal",
+    "relaxed_greedy_root",
+    "scale_bounds",
+]
 
 #: Largest number of extra subtrees (uncertified greedy choices) one greedy value may
 #: branch into before the kernel gives up with the trivial enclosure.
@@ -169,10 +175,11 @@ def cell_bounds(
 
 
 @njit(cache=True)
-def _value(km, p, t, touched, table, x: int, d: int, q_out: np.ndarray, counts: np.ndarray):
+def _value(km, p, t, touched, table, x, d, q_out, counts, record):
     """Enclosure of V*_h at the current belief (cell x, depth d, h = T - d >= 1).
 
-    At d = 0 the enclosures of Q*(b, a_j) go to q_out[j].  counts[0] counts action nodes.
+    At depth ``record`` the enclosures of Q*(b, a_j) go to q_out[j].  counts[0] counts
+    action nodes.
     """
     h = km.horizon - d
     best_lo, best_hi = -np.inf, -np.inf
@@ -189,14 +196,14 @@ def _value(km, p, t, touched, table, x: int, d: int, q_out: np.ndarray, counts: 
                     old_lo, old_hi, old_t = p[a, 0], p[a, 1], t[a]
                     p[a, 0], p[a, 1], t[a] = post[0], post[1], d + 1
                     touched[a] += 1
-                    v_lo, v_hi = _value(km, p, t, touched, table, a, d + 1, q_out, counts)
+                    v_lo, v_hi = _value(km, p, t, touched, table, a, d + 1, q_out, counts, record)
                     touched[a] -= 1
                     p[a, 0], p[a, 1], t[a] = old_lo, old_hi, old_t
                     acc_lo = add_dn(acc_lo, mul_dn(e_lo, v_lo))
                     acc_hi = add_up(acc_hi, mul_up(e_hi, v_hi))
         q_lo = add_dn(r_lo, mul_dn(km.gamma[0], acc_lo))
         q_hi = add_up(r_hi, mul_up(km.gamma[1], acc_hi))
-        if d == 0:
+        if d == record:
             q_out[j, 0], q_out[j, 1] = q_lo, q_hi
         best_lo, best_hi = max(best_lo, q_lo), max(best_hi, q_hi)
     return best_lo, best_hi
@@ -217,7 +224,7 @@ def exhaustive_root(km, prior: np.ndarray, x0: int) -> tuple[np.ndarray, np.ndar
     table = root_tables(km, prior)
     q_out = np.empty((km.n_actions[x0], 2))
     counts = np.zeros(1, dtype=np.int64)
-    v_lo, v_hi = _value(km, p, t, touched, table, int(x0), 0, q_out, counts)
+    v_lo, v_hi = _value(km, p, t, touched, table, int(x0), 0, q_out, counts, 0)
     return np.array([v_lo, v_hi]), q_out, int(counts[0])
 
 
@@ -297,4 +304,108 @@ def relaxed_greedy_root(km, prior: np.ndarray, x0: int, radius: int, horizon: in
     scratch = np.empty((km.horizon + 1, m, 4))
     budget = np.zeros(1, dtype=np.int64)
     lo, hi = _relaxed(km, p, t, touched, table, cells, len(cells), 0, horizon, scratch, budget)
+    return np.array([lo, hi]), int(budget[0])
+
+
+# -- greedy value minus optimal value, with shared steps cancelled exactly -------------
+
+
+@njit(cache=True)
+def scale_bounds(k_lo: float, k_hi: float, v_lo: float, v_hi: float) -> tuple[float, float]:
+    """Enclosure of k v for k in [k_lo, k_hi] with k >= 0 and v of any sign."""
+    lo = mul_dn(k_lo, v_lo) if v_lo >= 0.0 else mul_dn(k_hi, v_lo)
+    hi = mul_up(k_hi, v_hi) if v_hi >= 0.0 else mul_up(k_lo, v_hi)
+    return lo, hi
+
+
+@njit(cache=True)
+def _difference(km, p, t, touched, table, cells, n_cells, x, d, h, scratch, qbuf, counts, budget):
+    """Enclosure of V^{pi_G}_h(b) - V*_h(b): the greedy value of the relaxation with
+    action set cells[:n_cells] minus the optimal value of P from cell x, at the current
+    belief (depth d).
+
+    Where the greedy choice is certified (one candidate) and equals the certified
+    optimal action of P (one candidate), both values are R(b, c) + gamma sum_z p(z | b, c)
+    (value of the child) with the same R, the same p(z | b, c) and the same children,
+    so their difference is exactly gamma sum_z p(z | b, c) (difference at the child):
+    R cancels, and a difference that is 0 at every leaf stays exactly [0, 0] (products
+    and sums with an exact 0 are exact, module ``rounding``).  Elsewhere the difference
+    is that of the two enclosures.  So an exact 0 means identical policy trees, hence
+    V^{pi_G}_h(b) = V*_h(b) exactly.
+    """
+    if h == 0:
+        return 0.0, 0.0
+    best_lo = -np.inf
+    for i in range(n_cells):
+        c = cells[i]
+        s_lo, s_hi, r_lo, r_hi = cell_bounds(km, p, t, touched, table, c, d)
+        scratch[d, i, 0], scratch[d, i, 1], scratch[d, i, 2], scratch[d, i, 3] = (
+            s_lo,
+            s_hi,
+            r_lo,
+            r_hi,
+        )
+        best_lo = max(best_lo, r_lo)
+    greedy, index, found = -1, -1, 0
+    for i in range(n_cells):
+        if scratch[d, i, 3] >= best_lo:
+            greedy, index, found = cells[i], i, found + 1
+    v_lo, v_hi = _value(km, p, t, touched, table, x, d, qbuf[d], counts, d)
+    optimal, chosen = -1, 0
+    for j in range(km.n_actions[x]):
+        if qbuf[d, j, 1] >= v_lo:
+            optimal, chosen = km.actions[x, j], chosen + 1
+    if found == 1 and chosen == 1 and optimal == greedy:
+        s_lo, s_hi = scratch[d, index, 0], scratch[d, index, 1]
+        acc_lo, acc_hi = 0.0, 0.0
+        for z in range(2):
+            e_lo, e_hi = likelihood_bounds(km, z, s_lo, s_hi)
+            if e_hi > 0.0:
+                post = posterior_bounds(km, z, s_lo, s_hi)
+                c = greedy
+                old_lo, old_hi, old_t = p[c, 0], p[c, 1], t[c]
+                p[c, 0], p[c, 1], t[c] = post[0], post[1], d + 1
+                touched[c] += 1
+                dl, dh = _difference(
+                    km,
+                    p,
+                    t,
+                    touched,
+                    table,
+                    cells,
+                    n_cells,
+                    c,
+                    d + 1,
+                    h - 1,
+                    scratch,
+                    qbuf,
+                    counts,
+                    budget,
+                )
+                touched[c] -= 1
+                p[c, 0], p[c, 1], t[c] = old_lo, old_hi, old_t
+                part = scale_bounds(e_lo, e_hi, dl, dh)
+                acc_lo, acc_hi = add_dn(acc_lo, part[0]), add_up(acc_hi, part[1])
+        return scale_bounds(km.gamma[0], km.gamma[1], acc_lo, acc_hi)
+    u_lo, u_hi = _relaxed(km, p, t, touched, table, cells, n_cells, d, h, scratch, budget)
+    return sub_dn(u_lo, v_hi), sub_up(u_hi, v_lo)
+
+
+def greedy_minus_optimal(km, prior: np.ndarray, x0: int, radius: int, horizon: int):
+    """Enclosure of V^{pi_G}_horizon(b0) - V*_horizon(b0) (``_difference``), with the
+    action set of :func:`relaxed_greedy_root` (radius < 0: every cell, P_u)."""
+    m = prior.shape[0]
+    cells = np.array(
+        [c for c in range(m) if radius < 0 or km.distance[x0, c] <= radius], dtype=np.int64
+    )
+    p = prior.copy()
+    t = np.zeros(m, dtype=np.int64)
+    touched = np.zeros(m, dtype=np.int64)
+    table = root_tables(km, prior)
+    scratch = np.empty((km.horizon + 1, m, 4))
+    qbuf = np.empty((km.horizon + 1, km.actions.shape[1], 2))
+    counts = np.zeros(1, dtype=np.int64)
+    budget = np.zeros(1, dtype=np.int64)
+    args = (km, p, t, touched, table, cells, len(cells), int(x0), 0, horizon, scratch, qbuf)
+    lo, hi = _difference(*args, counts, budget)
     return np.array([lo, hi]), int(budget[0])
