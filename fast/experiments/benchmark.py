@@ -41,6 +41,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tabulate import tabulate
 
+from mabsense.fast.experiments.certify import bench_certify
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
@@ -217,6 +218,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
+    "certify": lambda seed, beliefs, **_: bench_certify(seed, beliefs),
 }
 KINDS = tuple(BENCHMARKS)
 

@@ -17,13 +17,16 @@ How a certificate is made (:func:`certify`):
    solve the instance they are reported ``undecided`` and the certificate is not
    ``complete``; nothing is guessed.
 3. Bounds (optional).  The enclosure of each RTBSS root bound U(b0) (module
-   ``bounds``) against V*'s: ``below`` (upper end of U below the lower end of V*: a
-   certified violation), ``above`` (certified U > V*), ``equal`` (U = V* by
-   construction: T = 1 for every bound, where U(b0, a) = R(b0, a) = Q*_1, and ``pk`` at
-   T = 2, where U_1 at a child in cell a is the greedy value over A(a), which is V*_1),
-   ``valid`` (enclosures overlap but U >= V* is a theorem: the Lagrangian bounds always
-   (reference/whittle.py), and ``pu`` at T = 2, whose U_1 = max over every cell >= V*_1),
-   else the exact mode decides (``below``/``above``/``equal``) or the verdict is
+   ``bounds``) against V*'s, in this order: ``below`` (upper end of U below the lower
+   end of V*: a certified violation) or ``above`` (certified U > V*) by the enclosures;
+   ``equal`` by construction (T = 1 for every bound, where U(b0, a) = R(b0, a) = Q*_1;
+   ``pk`` at T = 2, where U_1 at a child in cell a is the greedy value over A(a), which
+   is V*_1); for ``pu`` and ``pk``, the enclosure of U(b0) - V*(b0) with the steps the
+   greedy and the optimal policy share cancelled exactly (``bounds.root_difference``):
+   ``above``/``below`` when it excludes 0, ``equal`` when it is exactly [0, 0]
+   (identical policy trees); ``valid`` when U >= V* is a theorem (the Lagrangian
+   bounds always, reference/whittle.py; ``pu`` at T = 2, whose U_1 = max over every cell
+   >= V*_1); else the exact mode decides (``below``/``above``/``equal``) or the verdict is
    ``undecided``.
 
 Tests: tests/test_certify.py.
