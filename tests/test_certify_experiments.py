@@ -10,8 +10,10 @@ from mabsense.fast.experiments.certify import (
     FULL_UP_TO,
     CertificateStore,
     certify_results,
+    run_certification,
     sample_instances,
     selection,
+    tasks_of,
     verdicts,
 )
 from mabsense.fast.experiments.plan import Plan, describe, tasks
@@ -84,6 +86,7 @@ def test_two_workers_give_the_same_certificates(results: Path, tmp_path: Path) -
     certify_results(results, sample=1, reports=tmp_path / "r1", progress=False)  # or resume
     one, two = _certificates(results), _certificates(other)
     strip = lambda certs: {k: {**v, "seconds": 0} for k, v in certs.items()}  # noqa: E731
+    assert len(one) == len(two) > PLAN.beliefs * len(PLAN.configs)
     assert strip(one) == strip(two)
 
 
@@ -122,3 +125,46 @@ def test_reproduce_certify(tmp_path: Path) -> None:
     assert main([*argv, "--quiet", "--certify"]) == 0
     assert (tmp_path / "rep" / "certified.md").exists()
     assert len(_certificates(tmp_path / "res")) == 3 * 2
+
+
+def _copy(results: Path, folder: Path) -> Path:
+    folder.mkdir()
+    (folder / "results.sqlite").write_bytes((results / "results.sqlite").read_bytes())
+    return folder
+
+
+def _timeless(certs: dict) -> dict:
+    return {k: {**v, "seconds": 0} for k, v in certs.items()}
+
+
+def test_an_interrupted_certification_resumes(results: Path, tmp_path: Path) -> None:
+    folder = _copy(results, tmp_path / "cut")
+    store = ResultStore(folder / "results.sqlite")
+    records = store.records(PLAN)
+    store.close()
+    todo = tasks_of(selection(PLAN, records, 1), PLAN.seed)
+    certs = CertificateStore(folder / "certificates.sqlite")
+    run_certification(todo[:2], certs, progress=False)  # "interrupted" after two instances
+    assert len(certs.keys()) == sum(len(t.horizons) for t in todo[:2])
+    certs.close()
+    certify_results(folder, sample=1, reports=tmp_path / "rep", progress=False)
+    certify_results(results, sample=1, reports=tmp_path / "rep0", progress=False)  # or resume
+    assert _timeless(_certificates(folder)) == _timeless(_certificates(results))
+
+
+def test_same_certificates_on_a_dask_cluster(results: Path, tmp_path: Path) -> None:
+    import distributed
+
+    folder = _copy(results, tmp_path / "dask")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        certify_results(
+            folder,
+            sample=1,
+            scheduler=cluster.scheduler_address,
+            reports=tmp_path / "r",
+            progress=False,
+        )
+    certify_results(results, sample=1, reports=tmp_path / "r0", progress=False)  # or resume
+    assert _timeless(_certificates(folder)) == _timeless(_certificates(results))

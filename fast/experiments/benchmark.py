@@ -27,6 +27,8 @@ them alike), with Python's garbage collector off during the timed loop (as
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
   at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
+* ``certify``: seconds per certified decision (``mabsense certify``) at T = 4 and 6
+  beside the float search (fast/experiments/certify.py ``bench_certify``).
 """
 
 from __future__ import annotations

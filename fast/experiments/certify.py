@@ -349,16 +349,11 @@ def certify_results(
                     "decisions": sum(len(t.horizons) for t in todo),
                     "wall_seconds": wall,
                     "workers": workers if scheduler is None else "dask",
+                    "revision": git_revision(),
+                    "command": command,
                 }
             )
-        certs.set_meta(
-            {
-                "sample": sample,
-                "command": command,
-                "revision": git_revision(),
-                "runs": runs,
-            }
-        )
+        certs.set_meta({"sample": sample, "runs": runs})
         certificates = {k: v for k, v in certs.certificates().items() if k in chosen}
         cmeta = certs.meta()
     finally:

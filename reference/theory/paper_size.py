@@ -18,7 +18,13 @@ Candidates (:func:`candidates`):
   an optimal action V^{pi_G}_{T-1} < V*_{T-1}: each child tau(b0, a, z) of every root
   action is tried at T - 1 (as its own problem: x0 = a, the child's exact marginals),
   and the root b0 itself at T;
-* a sweep: the root belief of every stored instance at T = 2..:data:`SWEEP_UP_TO`.
+* a sweep: the root belief of every stored instance at T = 2..:data:`SWEEP_UP_TO`, and
+  in Case 1 (where the paper makes the claim: Properties 1-3 hold) also at
+  T = :data:`CASE1_SWEEP_UP_TO`.
+
+In Case 2 the paper itself calls the greedy bounds approximate (Property 2 fails), so
+a Case 2 counterexample refutes no claim of the paper; it shows at the paper's size
+why RTBSS with these bounds can lose optimality there.
 
 Each certified counterexample is stored as a problem file (module ``problem_file``)
 whose ``notes`` hold the claim, the horizon, its source and its certificate: the
@@ -64,8 +70,10 @@ __all__ = [
 DEFAULT_FOLDER = Path("proofs_check/counterexamples_6x6")
 #: claim -> (statement, relaxation radius: None = every cell, "T" = F^T({x0})).
 CLAIMS = {"valid_bound_u": "V* <= V_u^piG", "valid_bound_k": "V* <= V_k^piG"}
-#: The sweep tries the root of every stored instance at T = 2..SWEEP_UP_TO.
+#: The sweep tries the root of every stored instance at T = 2..SWEEP_UP_TO ...
 SWEEP_UP_TO = 4
+#: ... and, in Case 1, up to this horizon.
+CASE1_SWEEP_UP_TO = 5
 #: Counterexamples kept per claim and case.
 KEEP = 3
 #: Precision of the independent arb check of a stored counterexample.
@@ -148,9 +156,10 @@ def candidates(
                     where = {"belief": f"child of action {a}, observation {z}"}
                     yield Candidate(child, horizon - 1, _case(config), {**source, **where})
     for config in configs:
+        top = CASE1_SWEEP_UP_TO if config == "1" else SWEEP_UP_TO
         for i in range(beliefs):
             spec = instance(config, i)
-            for horizon in range(2, SWEEP_UP_TO + 1):
+            for horizon in range(2, top + 1):
                 source = {"config": config, "instance": i, "belief": "root", "sweep": True}
                 yield Candidate(spec, horizon, _case(config), source)
 
@@ -168,7 +177,7 @@ def check(candidate: Candidate, models: dict | None = None) -> dict[str, tuple[f
     model = models.get(id(spec))
     if model is None or model.spec is not spec or model.horizon < horizon:
         models.clear()
-        model = models[id(spec)] = interval_model(spec, max(horizon, SWEEP_UP_TO))
+        model = models[id(spec)] = interval_model(spec, max(horizon, CASE1_SWEEP_UP_TO))
     km = model.with_horizon(horizon).kernel
     out = {}
     for claim, radius in (("valid_bound_u", -1), ("valid_bound_k", horizon)):
@@ -343,9 +352,14 @@ def report_lines(folder: str | Path = DEFAULT_FOLDER) -> list[str]:
         f"Searched by `{summary.get('command', '?')}` on the records of "
         f"`{summary.get('records', {}).get('command', '?')}` (seed {summary.get('seed')}): "
         "the float detections (RTBSS greedy root bounds below V*) and their children, and the "
-        f"root of every instance at T = 2..{SWEEP_UP_TO} (reference/theory/paper_size.py). "
-        "A counterexample is certified when the interval enclosure of V^piG - V* lies below 0; "
-        f"each stored one is also checked with arb at {ARB_BITS} bits.",
+        f"root of every instance at T = 2..{SWEEP_UP_TO} ({CASE1_SWEEP_UP_TO} in Case 1) "
+        "(reference/theory/paper_size.py). V_k^piG has k = T - 1 (the action set F^T({x0})), as "
+        "in the rest of this report. A counterexample is certified when the interval enclosure "
+        "of V^piG - V* lies below 0; each stored one is also checked with arb at "
+        f"{ARB_BITS} bits (proofs_check/test_certify_counterexamples.py). The paper claims the "
+        "bounds in Case 1 only (Properties 1-3); in Case 2 it calls them approximate, so Case 2 "
+        "counterexamples show at the paper's size what the float runs detect, without "
+        "refuting a claim.",
         "",
     ]
     rows = []

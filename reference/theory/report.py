@@ -422,5 +422,8 @@ def write_report(results: list[ClaimResult], path: Path, command: str, seed: int
             lines += ["", "Smallest certified counterexamples:", ""]
             lines += [f"- {e}" for e in r.smallest()]
         lines.append("")
+    from mabsense.reference.theory.paper_size import report_lines  # issue 11: 6 x 6 search
+
+    lines += report_lines()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")
