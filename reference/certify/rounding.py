@@ -20,21 +20,22 @@ quantity here is a probability, an entropy or a value below T ln 2).  The
 multiply-add would break nothing either (its single rounding obeys the same lemma),
 and none can form across :func:`up`/:func:`down`, which read the bits.
 
-Lemma 2 (ln).  For a float x > 0, :func:`log_bounds` writes x = m 2^e exactly
-(``frexp``; m in [sqrt(1/2), sqrt(2)) after one exact doubling), so
-ln x = e ln 2 + ln m and
+Lemma 2 (ln).  For a float x > 0, :func:`log_bounds` reads x = m 2^e exactly from its
+bits (m in [1, 2); a subnormal x is first scaled by 2^64, exactly), picks the table
+centre c = 1 + (2k + 1)/256 of the interval [1 + k/128, 1 + (k + 1)/128) that holds m
+(k = the top 7 fraction bits; c is a float), and uses
 
-    ln m = 2 atanh(u),  u = (m - 1) / (m + 1),  |u| <= 0.1716,
-    atanh(v) = v sum_{k>=0} v^{2k} / (2k + 1)   (v = |u|),
+    ln x = e ln 2 + ln c + ln(m / c),   ln(m / c) = 2 atanh(v),   v = (m - c) / (m + c),
+    atanh(v) = v + v^3 / 3 + v^5 / 5 + tail,   0 <= tail <= v^7 / (7 (1 - v^2)),
 
-truncated after K = 11 terms; the tail is below v^{2K+1} / ((2K + 1) (1 - v^2))
-<= 1.2e-19 (a geometric series with ratio v^2), added to the upper end.  m - 1 is exact
-(Sterbenz: m / 2 <= 1 <= 2 m); m + 1 and the division are enclosed by Lemma 1; every
-term of the series is positive and increasing in v, so the lower end is the Horner sum
-at v_lo with every coefficient and operation rounded down, the upper end the same at
-v_hi rounded up.  The coefficients 1/(2k + 1) and ln 2 are enclosed once, at import,
-from exact rationals (``fractions``) and from python-flint's arb (:data:`LN2`).  So
-``lo <= ln x <= hi``, with hi - lo a few ulps.  No libm function is trusted.
+for v >= 0 (and -atanh(-v) for v < 0).  m - c is exact (Sterbenz: c / 2 <= m <= 2 c);
+|m - c| <= 1/256 and m + c >= 2 give |v| <= 2^-9, so the tail is at most 2.3e-20 (a
+geometric series of ratio v^2), added to the upper end.  m + c and the division are
+enclosed by Lemma 1; the three terms are positive and increasing in v, so the lower end
+is the sum at v_lo with every coefficient and operation rounded down, the upper end the
+same at v_hi rounded up.  The constants ln c (128 of them) and ln 2 are enclosed once,
+at import, from python-flint's arb at 200 bits (:data:`LN2`), and 1/3, 1/5 from exact
+rationals.  So ``lo <= ln x <= hi``, a few ulps apart.  No libm function is trusted.
 
 Lemma 3 (entropy).  f(x) = -x ln x has f'(x) = -ln x - 1, so on [a, 1] (a > 0)
 |f'| <= 1 + |ln a| =: D and f([a, b]) lies in [f(a) - D (b - a), f(a) + D (b - a)]; f(a)
