@@ -16,7 +16,16 @@ Subpackages: ``mabsense.reference`` (the exact oracle), ``mabsense.fast`` (float
 and numba planners, experiments).  Names are loaded on first use.
 """
 
+import os as _os
+
 from mabsense._lazy import lazy_exports
+
+# python-flint (the certification's arb) would become sympy's ground types, and then
+# sympy.factorint returns flint integers for some numbers (perfect powers), which
+# Fraction() refuses in reference/exact.py.  Keep sympy on Python integers, as it was
+# before python-flint was a dependency, unless the user chose (tests/test_certify.py::
+# test_sympy_ground_types_stay_python).
+_os.environ.setdefault("SYMPY_GROUND_TYPES", "python")
 
 __version__ = "0.2.0"
 

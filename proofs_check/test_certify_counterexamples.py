@@ -30,7 +30,7 @@ def test_every_stored_counterexample_is_certified() -> None:
     for path in STORED:
         spec, notes = verify(path)
         assert spec.cells == 36 and notes["claim"] in CLAIMS, path.name
-        assert notes["gap_enclosure"]["lo"] > 0, path.name
+        assert float(notes["gap_enclosure"]["lo"]) > 0, path.name
 
 
 def test_the_theory_report_section_reads_the_files() -> None:

@@ -206,3 +206,20 @@ def test_cli_bad_input_exits_2(argv: list[str], capsys: pytest.CaptureFixture) -
     assert code == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.strip()
+
+
+def test_sympy_ground_types_stay_python() -> None:
+    """With python-flint installed, sympy would factor into flint integers; the exact
+    reference needs Python ints (11082241 = 3329^2 is one such number)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import mabsense.reference.exact as e, sympy.external.gmpy as g\n"
+        "from fractions import Fraction\n"
+        "assert g.GROUND_TYPES == 'python', g.GROUND_TYPES\n"
+        "assert e.ln(Fraction(11082241)) == 2 * e.ln(3329)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "SYMPY_GROUND_TYPES"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

@@ -228,7 +228,7 @@ def verify(path: str | Path) -> tuple[Monitoring, dict]:
     if not found["arb_gap_positive"]:
         raise AssertionError(f"{path}: the arb gap is not certified positive")
     for key in ("V_star", "V_greedy", "arb_V_star", "arb_V_greedy"):
-        a, b = found[key], stored[key]
+        a, b = found[key], _enclosure(stored[key])
         if a["hi"] < b["lo"] or b["hi"] < a["lo"]:
             raise AssertionError(f"{path}: {key} {a} does not meet the stored {b}")
     return spec, notes
@@ -332,8 +332,14 @@ def cmd_search(args: argparse.Namespace) -> int:
 
 
 def _gap_text(notes: dict) -> str:
-    g = notes["gap_enclosure"]
+    g = _enclosure(notes["gap_enclosure"])
     return f"V* - V^piG in [{g['lo']:.6e}, {g['hi']:.6e}]"
+
+
+def _enclosure(data: dict) -> dict[str, float]:
+    """{"lo", "hi"} of the notes as floats (problem files read numbers as exact text;
+    a float written by json is its repr, so float() gives back the same float)."""
+    return {"lo": float(data["lo"]), "hi": float(data["hi"])}
 
 
 def report_lines(folder: str | Path = DEFAULT_FOLDER) -> list[str]:
