@@ -403,7 +403,10 @@ def report_lines(folder: str | Path = DEFAULT_FOLDER) -> list[str]:
     lines.append("")
     files = sorted(folder.glob("m*-T*.json"))
     if files:
-        lines += ["Stored counterexamples (smallest first):", ""]
+        lines += [
+            "Stored counterexamples (per claim, the shortest horizon, then the largest gaps):",
+            "",
+        ]
         for path in files:
             _, notes = load_with_notes(path)
             src = notes["source"]
