@@ -7,6 +7,7 @@ relaxations.py, whittle.py), on every case small enough for it.
 
 import json
 from fractions import Fraction as F
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,9 +197,20 @@ def test_cli_json(paper_problem, capsys: pytest.CaptureFixture) -> None:
         ["certify", "tests/problems/two_cells_case1.json", "-T", "0"],
         ["certify", "tests/problems/two_cells_case1.json", "-T", "40"],
         ["certify", "tests/problems/two_cells_case1.json", "-T", "2", "--sample", "3"],
+        ["certify", "BIG", "-T", "1"],
     ],
 )
-def test_cli_bad_input_exits_2(argv: list[str], capsys: pytest.CaptureFixture) -> None:
+def test_cli_bad_input_exits_2(
+    argv: list[str], capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    if "BIG" in argv:  # more cells than the interval kernels take
+        big = tmp_path / "big.json"
+        grid = {"grid": [40, 30], "x0": 0, "prior": "1/2", "unsensed": "same"}
+        chains = {"sensed": {"p01": "1/10", "p11": "9/10"}, "q_minus": "1/20"}
+        big.write_text(
+            json.dumps({"domain": "monitoring", **grid, **chains, "q_plus": "1/20", "gamma": "1"})
+        )
+        argv = [str(big) if a == "BIG" else a for a in argv]
     try:
         code = main(argv)
     except SystemExit as exit_:

@@ -32,12 +32,15 @@ DEFAULT_MAX_NODES = 20_000_000
 def _certify_file(args: argparse.Namespace) -> int:
     from mabsense.reference.certify.certificate import certify, warm_up
     from mabsense.reference.certify.exact_mode import BOUND_NAMES
+    from mabsense.reference.certify.model import MAX_CELLS
     from mabsense.reference.limits import belief_tree_size
     from mabsense.reference.problem_file import load
 
     if args.horizon is None:
         raise UsageError("--horizon is required with a problem file")
     spec = load(args.problem)
+    if spec.cells > MAX_CELLS:
+        raise UsageError(f"grid: {spec.cells} cells; certification handles at most {MAX_CELLS}")
     size = belief_tree_size(spec.x0, spec.actions, 2, args.horizon)
     if size > args.max_nodes:
         raise UsageError(
@@ -98,9 +101,14 @@ def cmd_certify(args: argparse.Namespace) -> int:
     if args.horizon is not None or args.json or args.bounds:
         raise UsageError("--horizon, --json and --bounds apply to a problem file")
     if args.counterexamples:
+        for option in ("sample", "workers", "scheduler", "reports"):
+            if getattr(args, option) is not None:
+                raise UsageError(f"--{option} does not apply to --counterexamples")
         from mabsense.reference.theory.paper_size import cmd_search
 
         return cmd_search(args)
+    if args.out is not None:
+        raise UsageError("--out applies to --counterexamples")
     from mabsense.fast.experiments.certify import cmd_certify_results
 
     return cmd_certify_results(args)

@@ -25,7 +25,10 @@ from mabsense.reference.certify.rounding import arb_bounds, fraction_bounds
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.value_iteration import check_horizon
 
-__all__ = ["IntervalModel", "KernelModel", "interval_model", "rest_powers"]
+__all__ = ["MAX_CELLS", "IntervalModel", "KernelModel", "interval_model", "rest_powers"]
+
+#: The interval kernels refuse graphs with more cells (they hold an M x M distance table).
+MAX_CELLS = 1024
 
 
 class KernelModel(NamedTuple):
@@ -121,6 +124,10 @@ def interval_model(spec: Monitoring, horizon: int) -> IntervalModel:
     if not isinstance(spec, Monitoring):
         raise ValueError(f"problem: expected a Monitoring instance, got {type(spec).__name__}")
     m = spec.cells
+    if m > MAX_CELLS:
+        raise ValueError(
+            f"grid: {m} cells; certification handles at most {MAX_CELLS} (M x M distances)"
+        )
     rows = [spec.actions(x) for x in range(m)]
     actions = np.full((m, max(len(r) for r in rows)), -1, dtype=np.int64)
     for x, r in enumerate(rows):
