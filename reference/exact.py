@@ -185,9 +185,12 @@ def as_fraction(value: object, field: str = "value") -> Fraction:
 Exponents = tuple[tuple[int, int], ...]
 
 
+# sympy may compute with python-flint integers (its ground types when flint is
+# installed); every integer taken from sympy is made a Python int (Fraction and the
+# basis need them; tests/test_certify.py::test_exact_numbers_under_flint_ground_types).
 @lru_cache(maxsize=1)
 def _small_exponents() -> tuple[int, ...]:
-    return tuple(sympy.primerange(2, 1 << 12))
+    return tuple(int(p) for p in sympy.primerange(2, 1 << 12))
 
 
 def _prime_exponents() -> Iterator[int]:
@@ -216,6 +219,7 @@ def _power_root(n: int, least: int = 2) -> tuple[int, int]:
                 exact = r * r == root
             else:
                 r, exact = sympy.integer_nthroot(root, k)
+                r, exact = int(r), bool(exact)
             if not exact:
                 break
             root, power = r, power * k
@@ -270,7 +274,9 @@ class CoprimeBasis:
     """
 
     def __init__(self) -> None:
-        self.small_primes: tuple[int, ...] = tuple(sympy.primerange(2, SMALL_PRIME_BOUND))
+        self.small_primes: tuple[int, ...] = tuple(
+            int(p) for p in sympy.primerange(2, SMALL_PRIME_BOUND)
+        )
         self._primorial = math.prod(self.small_primes)
         self._buckets: list[list[int]] = []
         self._products: list[int] = []

@@ -33,6 +33,8 @@ them alike), with Python's garbage collector off during the timed loop (as
 * ``loop``: the closed loop's own cost per step, planning excluded; target <= 20 us
   (fast/simulate/bench.py).
 * ``factored``: the exact factored reference at 6x6, T = 3 and 4 (reference/factored/benchmark.py).
+* ``certify``: seconds per certified decision (``mabsense certify``) at T = 4 and 6
+  beside the float search (fast/experiments/certify.py ``bench_certify``).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
+from mabsense.fast.experiments.certify import bench_certify
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
@@ -272,6 +275,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "cli": lambda **_: bench_cli(),
     "loop": lambda seed, **_: bench_loop(seed),
     "factored": lambda seed, **_: factored_benchmark.run(seed),
+    "certify": lambda seed, beliefs, **_: bench_certify(seed, beliefs),
 }
 KINDS = tuple(BENCHMARKS)
 

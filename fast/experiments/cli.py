@@ -123,6 +123,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from mabsense.fast.simulate.study import reproduce_hook  # the closed loop (issue 14)
 
     print(f"wrote {reproduce_hook(args, folder, workers=args.workers, scheduler=args.scheduler)}")
+    if args.certify:
+        from mabsense.fast.experiments.certify import certify_results
+
+        command = portable_command("mabsense reproduce", args.argv)
+        for path in certify_results(
+            args.results,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            reports=args.reports,
+            progress=not args.quiet,
+            command=command,
+        ):
+            print(f"wrote {path}")
     return 0
 
 
@@ -191,6 +204,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(
         "--episodes", type=positive_int, help="closed-loop episodes per case (20, --full 100)"
+    )
+    p.add_argument(
+        "--certify",
+        action="store_true",
+        help="then certify the stored decisions (certified.md; see mabsense certify --results)",
     )
     p.set_defaults(run=cmd_reproduce)
 

@@ -425,5 +425,8 @@ def write_report(results: list[ClaimResult], path: Path, command: str, seed: int
             lines += [f"- {e}" for e in r.smallest()]
         lines.append("")
     lines += occupancy_lines(results)
+    from mabsense.reference.theory.paper_size import report_lines  # issue 11: 6 x 6 search
+
+    lines += report_lines()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines), encoding="utf-8")
