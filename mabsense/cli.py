@@ -7,18 +7,32 @@
 | ``reproduce``, ``report``, ``bench`` | ``mabsense.fast.experiments.cli`` |
 
 This module only builds the parser from those modules' ``register`` functions and
-maps errors to exit codes: bad input (a malformed problem file, a bad option, an
-instance too big) prints one line naming the problem and exits with
-:data:`~mabsense.options.EXIT_BAD_INPUT` (2).
+maps errors to exit codes, each as one line on stderr of at most 299 characters
+(no traceback for any input):
+
+* bad input (a malformed problem file, a bad option, an instance too big, a
+  damaged or busy result store): :class:`~mabsense.options.UsageError` or a
+  ``ValueError`` naming the field, exit code 2 (an argparse error raises
+  ``SystemExit(2)``, as argparse itself does);
+* Ctrl-C: "interrupted", exit code 130 (``reproduce`` prints how to resume);
+* anything else is a bug: one line naming the exception, exit code 1;
+  ``MABSENSE_TRACEBACK=1`` re-raises it with its traceback.
 """
 
 from __future__ import annotations
 
-import argparse
+import os
 import sys
 from collections.abc import Sequence
 
-from mabsense.options import EXIT_BAD_INPUT, UsageError
+from mabsense.options import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILURE,
+    EXIT_INTERRUPTED,
+    Parser,
+    UsageError,
+    one_line,
+)
 
 __all__ = ["main"]
 
@@ -30,10 +44,10 @@ COMMAND_MODULES = (
 )
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser() -> Parser:
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="mabsense",
         description="Optimal sensing in mixed-observability POMDPs (Lauri & Ritala, ICRA 2015).",
     )
@@ -43,19 +57,40 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _say(prog: str, message: object) -> None:
+    print(one_line(f"{prog}: error: {message}"), file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code."""
+    """Run the command line; returns the exit code (module docstring)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except UsageError as error:
+        _say(error.prog or "mabsense", error)
+        raise SystemExit(EXIT_BAD_INPUT) from None
+    except KeyboardInterrupt:
+        print("mabsense: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     args.argv = argv[1:]
+    prog = f"mabsense {args.command}"
     try:
         return args.run(args)
     except (UsageError, ValueError) as error:
-        print(f"mabsense {args.command}: error: {error}", file=sys.stderr)
+        _say(prog, error)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader (e.g. `head`) went away; not an error of ours
         sys.stderr.close()
         return 0
+    except Exception as error:  # a bug: one line, not a traceback (module docstring)
+        if os.environ.get("MABSENSE_TRACEBACK"):
+            raise
+        kind = type(error).__name__
+        _say(prog, f"internal error, please report it: {kind}: {error}")
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":

@@ -3,6 +3,10 @@
 * ``exact PROBLEM.json --horizon T``: V*, V^piG and the relaxation values, exactly.
 * ``theory``: check the paper's claims on random instances, write reports/theory.md
   and store the certified counterexamples under proofs_check/counterexamples/.
+
+Before any work, ``exact`` checks the instance's size in closed form
+(``reference.limits.check_exact``: belief nodes, digits of the exact numbers, work,
+memory) and ``theory`` checks that its outputs can be written.
 """
 
 from __future__ import annotations
@@ -11,7 +15,13 @@ import argparse
 import json
 import sys
 
-from mabsense.options import UsageError, positive_int
+from mabsense.options import (
+    byte_size,
+    positive_int,
+    seed,
+    writable_file,
+    writable_folder,
+)
 
 __all__ = ["register"]
 
@@ -37,18 +47,20 @@ def _lagrangian(spec: object, horizon: int) -> dict:
 def cmd_exact(args: argparse.Namespace) -> int:
     """``mabsense exact``: the six values of eq. (6) and the greedy bounds, exactly."""
     from mabsense.reference.exact import compare
-    from mabsense.reference.limits import exact_tree_size
+    from mabsense.reference.limits import check_exact
     from mabsense.reference.problem_file import load
     from mabsense.reference.relaxations import bounds
 
     spec = load(args.problem)
+    check_exact(
+        spec,
+        args.horizon,
+        max_nodes=args.max_nodes,
+        max_digits=args.max_digits,
+        max_work=args.max_work,
+        max_memory=args.max_memory,
+    )
     problem = spec.to_momdp()
-    size = exact_tree_size(problem, args.horizon)
-    if size > args.max_nodes:
-        raise UsageError(
-            f"instance too large for the exact reference: about {size} belief nodes "
-            f"at horizon {args.horizon} (limit {args.max_nodes}; raise it with --max-nodes)"
-        )
     result = bounds(problem, horizon=args.horizon)
     values = result.values()
     inequalities = result.inequalities()
@@ -99,7 +111,10 @@ def cmd_theory(args: argparse.Namespace) -> int:
 
     from mabsense.reference.theory.report import run_checks, write_report
 
-    folder = None if args.no_store else Path(args.counterexamples)
+    if not Path(args.out).is_dir():  # else writable_file names the problem
+        writable_folder(Path(args.out).parent, "--out")
+    writable_file(args.out, "--out")
+    folder = None if args.no_store else writable_folder(args.counterexamples, "--counterexamples")
     results = run_checks(args.seed, args.instances, folder, show=not args.quiet)
     command = f"mabsense theory --seed {args.seed} --instances {args.instances}"
     write_report(results, Path(args.out), command, args.seed)
@@ -111,6 +126,8 @@ def cmd_theory(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``exact`` and ``theory`` to the ``mabsense`` parser."""
+    from mabsense.reference.limits import MAX_DIGITS, MAX_WORK
+
     p = sub.add_parser("exact", help="exact V*, V^piG and the relaxation values of a problem file")
     p.add_argument("problem", help="a JSON problem file (see reference/problem_file.py)")
     p.add_argument("--horizon", "-T", type=positive_int, required=True, help="decisions T >= 1")
@@ -122,6 +139,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="refuse instances whose estimated belief trees exceed this (default 200000)",
     )
     p.add_argument(
+        "--max-digits",
+        type=positive_int,
+        default=MAX_DIGITS,
+        help=f"refuse instances whose exact integers may exceed this many digits ({MAX_DIGITS})",
+    )
+    p.add_argument(
+        "--max-work",
+        type=positive_int,
+        default=MAX_WORK,
+        help=f"refuse instances estimated above this many exact operations ({MAX_WORK:.0e})",
+    )
+    p.add_argument(
+        "--max-memory",
+        type=byte_size,
+        metavar="SIZE",
+        help="refuse instances estimated above this memory, e.g. 4G (default: the smaller of "
+        "2G and the available memory)",
+    )
+    p.add_argument(
         "--lagrangian",
         action="store_true",
         help="also the valid Lagrangian (Whittle) bounds B_lagrangian, B_lagrangian_k",
@@ -130,7 +166,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("theory", help="check the paper's claims exactly; write reports/theory.md")
     p.add_argument("--instances", type=positive_int, default=60, help="per check (default 60)")
-    p.add_argument("--seed", type=int, default=2015, help="seed of the random instances")
+    p.add_argument("--seed", type=seed, default=2015, help="seed of the random instances")
     p.add_argument("--out", default="reports/theory.md", help="the report (reports/theory.md)")
     p.add_argument(
         "--counterexamples",

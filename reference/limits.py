@@ -1,52 +1,426 @@
 """Size estimates in closed form, checked before any work starts.
 
-A full belief tree to depth T from internal state x0 has
+Every estimate here is computed from the problem's description alone, in time
+independent of the quantity it bounds (no tree is built, no number is factored,
+nothing is allocated), and without recursion, so a horizon of 10^9 is refused in
+microseconds instead of raising RecursionError or hanging.
+
+Belief-tree nodes.  A full belief tree to depth T from internal state x0 has
 
     N(x, 0) = 1,   N(x, h) = 1 + sum_{a in A(x)} |Z| N(f_a(x), h - 1)
 
 nodes (every action, every observation).  Memoisation and observations of
-probability 0 make a real search smaller, so N is an upper bound; the exact
-reference and exhaustive search refuse an instance whose N exceeds their limit.
+probability 0 make a real search smaller, so N is an upper bound.  It is
+computed layer by layer over the internal states reachable from x0, saturating
+at a cap: N(x0, h) >= 2^h when |Z| >= 2, so at most about log2(cap) layers are
+ever computed (:func:`belief_tree_size`).  Above the cap, the message quotes the
+lower bound N(x0, T) >= (|Z| a_min)^T, a_min = min |A(x)| over the reachable
+states (every node above depth T has at least a_min |Z| children).  Checked by
+tests/test_faults_limits.py::test_tree_size_matches_the_recursive_definition.
+
+Digits of exact numbers.  The exact reference writes ln q of every observation
+probability q = p(z' | b, a) through the prime factorisations of q's numerator
+and denominator (reference/exact.py).  In a monitoring problem the belief stays a
+product of per-cell marginals (the Corollary, eqs. 9-10), and p(z' | b, a)
+depends on the marginal of the sensed cell a only, which depends on that cell's
+own history only.  Write den(x) for the denominator of x, and for cell i
+
+    P_i = den(prior_i),   C_i = lcm(den of w_i's and r_i's p01, p11),
+    O   = lcm(den(q_minus), den(q_plus)).
+
+After d steps with n <= d observations of cell i, the unnormalised marginal
+P(y_i, its observations) has denominator dividing P_i C_i^d O^n; an observation
+probability at depth d is the ratio of two such numbers (d + 1 and d steps), so in
+lowest terms its numerator and denominator are at most P_i C_i^(d+1) O^(n+1) <=
+P_i C_i^T O^T (probabilities are <= 1, d < T).  Every integer factored at horizon T
+therefore has at most
+
+    D(T) = max_i floor(log10 P_i + T (log10 C_i + log10 O)) + 1
+
+decimal digits (:func:`exact_digits`; the noise terms ln q_minus etc. are smaller).
+This bounds digits, not time: sympy's factoring time depends on the second
+largest prime factor, which digits only bound.  The limit MAX_DIGITS = 40 is set
+from measurements with sympy 1.14 on this project's 2-core machine (a 40-digit
+product of two 20-digit primes took 3.6 s under load, a 44-digit one over 100 s;
+the issue's 7-decimal example at T = 3, D = 49, took 38 s) and must be
+re-measured once reference/exact.py stops factoring (`mabsense bench --fast
+faults`).  tests/test_faults_limits.py::test_digits_bound_holds checks the bound
+against every integer the reference factors on several instances.
+
+Work and memory of the exact reference.  It builds the joint kernels p(y' | y, a)
+of every action, K_a = prod_i (s_i0 + s_i1) entries for action a, where s_iv is
+the number of next values of cell i's chain (w_i for i = a, else r_i) from value v
+(2^(M+1) in Case 1, 4^M in Case 2), each a product of M Fractions; then at each
+belief node it propagates the joint belief through one kernel per action.  So
+
+    work = FRACTION_OPS * M * sum_a K_a + N * (max_a K_a + NODE_OPS)
+
+integer operations (:func:`exact_work`, N the belief nodes), and the memory is
+KERNEL_BYTES per kernel entry plus, per belief node, NODE_BYTES and 2^M entries of
+ENTRY_BYTES + DIGIT_BYTES * D (:func:`exact_memory`).  The constants were fitted on
+`mabsense exact` runs (tests/test_faults_limits.py::test_exact_estimates_cover_a_run
+checks peak memory) and carry a margin; MAX_WORK = 1e8 lets the benchmark instances
+of reference/benchmark.py run (3.6e7 for 2x2 Case 2 at T = 4, 4 s) and refuses a
+3x3 Case 2 grid at T = 1 (5.4e8; it took minutes).  Both are compared with stated
+limits (--max-work; --max-memory, else the smaller of DEFAULT_MEMORY and the
+machine's available memory, :func:`memory_limit`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import math
+import os
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
 
-from mabsense.reference.model import MOMDP
+from mabsense.reference.domains import MAX_KERNEL_ENTRIES, Monitoring, chain_kernel
+from mabsense.reference.model import MAX_JOINT_STATES, MOMDP
 
-__all__ = ["belief_tree_size", "exact_tree_size"]
+__all__ = [
+    "DEFAULT_MEMORY",
+    "MAX_DIGITS",
+    "MAX_WORK",
+    "DigitsBound",
+    "LimitError",
+    "available_memory",
+    "belief_tree_size",
+    "check_exact",
+    "exact_digits",
+    "exact_memory",
+    "exact_tree_size",
+    "exact_work",
+    "format_bytes",
+    "format_count",
+    "kernel_entries",
+    "memory_limit",
+    "monitoring_tree_size",
+    "tree_log10_lower",
+]
+
+#: Integers of more digits than this can take minutes each to factor (module docstring).
+MAX_DIGITS = 40
+#: The memory a command may plan to use when no limit is given: the smaller of this
+#: and the machine's available memory (a shared machine runs other work too).
+DEFAULT_MEMORY = 2 * 2**30
+#: Integer operations of the exact reference above which it refuses (module docstring).
+MAX_WORK = 10**8
+#: Integer operations per Fraction product of the kernel construction, and per belief
+#: node besides its kernel (entropies, values, memo tables).
+FRACTION_OPS = 25
+NODE_OPS = 3000
+#: Bytes per joint kernel entry (the Fraction kernel and its integer copy): 1.5 GB
+#: were measured for the 2.4e6 entries of a 3x3 Case 2 grid; with a margin.
+KERNEL_BYTES = 1000
+#: Bytes per joint-belief entry kept (a Fraction and its integers, the memo tables'
+#: share), per digit of its integers, and per belief node besides its belief.
+ENTRY_BYTES = 400
+DIGIT_BYTES = 2
+NODE_BYTES = 4000
+
+
+class LimitError(ValueError):
+    """An instance above a size limit.
+
+    The message names the field, states the estimate and the limit, and says how
+    to raise the limit; ``field`` is the option or entry that sets the size.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(f"{field}: {message}")
+        self.field = field
+
+
+def format_count(n: int | float) -> str:
+    """A count for a message: exact below 10^6, else three digits and an exponent."""
+    if isinstance(n, int) and n < 10**6:
+        return str(n)
+    if isinstance(n, int) and n.bit_length() > 1000:
+        return f"10^{math.log10(n):.1f}"
+    return f"{float(n):.3g}"
+
+
+def format_bytes(n: int | float) -> str:
+    """A size in binary units (KiB, MiB, GiB, TiB; larger as a power of ten)."""
+    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= scale:
+            if n >= 1000 * 2**40:
+                return f"{float(n):.3g} bytes"
+            return f"{n / scale:.1f} {unit}"
+    return f"{int(n)} bytes"
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to this process now, or None when unknown.
+
+    Linux's MemAvailable (/proc/meminfo), lowered to the cgroup's remaining
+    allowance (memory.max - memory.current) inside a container; elsewhere the
+    free physical pages (os.sysconf).
+    """
+    found = []
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found.append(int(line.split()[1]) * 1024)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = Path("/sys/fs/cgroup/memory.current").read_text().strip()
+        if limit != "max":
+            found.append(max(int(limit) - int(used), 0))
+    except (OSError, ValueError):
+        pass
+    if not found:
+        try:
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (OSError, ValueError, AttributeError):
+            return None
+    return min(found)
+
+
+def memory_limit(explicit: int | None = None) -> tuple[int, str]:
+    """The memory limit of a command and how to state it in a refusal.
+
+    ``explicit`` (from ``--max-memory``) wins; else the smaller of DEFAULT_MEMORY
+    and the available memory.
+    """
+    if explicit is not None:
+        return explicit, f"limit {format_bytes(explicit)} (--max-memory)"
+    available = available_memory()
+    if available is not None and available < DEFAULT_MEMORY:
+        return available, (
+            f"this machine has {format_bytes(available)} available (--max-memory overrides)"
+        )
+    return DEFAULT_MEMORY, (
+        f"default limit {format_bytes(DEFAULT_MEMORY)}; raise it with --max-memory"
+    )
+
+
+def _reachable(x0: Hashable, successors: Callable[[Hashable], Sequence[Hashable]]) -> list:
+    """The internal states reachable from x0 (x0 first), by breadth-first search."""
+    seen, order = {x0}, [x0]
+    for x in order:
+        for y in successors(x):
+            if y not in seen:
+                seen.add(y)
+                order.append(y)
+    return order
 
 
 def belief_tree_size(
-    x0: object, successors: Callable[[object], Sequence[object]], z: int, horizon: int
+    x0: Hashable,
+    successors: Callable[[Hashable], Sequence[Hashable]],
+    z: int,
+    horizon: int,
+    cap: int | None = None,
 ) -> int:
-    """Belief nodes of a full belief tree to depth ``horizon`` from internal state x0.
+    """Belief nodes N(x0, T) of a full belief tree to depth ``horizon`` (module docstring).
 
     Every action leads to internal state ``successors(x)[i]`` and branches on all z
-    observations; 1 + sum over actions of z * size(successor, h - 1), memoised.
+    observations.  Computed layer by layer (no recursion) over the reachable
+    states; with ``cap``, the count saturates: the result is min(N, cap + 1), and
+    at most min(T, log2(cap) + 2) layers are computed when z >= 2.
     """
-    memo: dict[tuple[object, int], int] = {}
+    if horizon < 0:
+        raise ValueError(f"horizon: must be >= 0, got {horizon}")
+    states = _reachable(x0, successors)
+    index = {x: i for i, x in enumerate(states)}
+    moves = [[index[y] for y in successors(x)] for x in states]
+    ceiling = None if cap is None else cap + 1
+    layer = [1] * len(states)
+    for _ in range(horizon):
+        layer = [1 + z * sum(layer[j] for j in row) for row in moves]
+        if ceiling is not None:
+            layer = [min(n, ceiling) for n in layer]
+            if layer[0] >= ceiling:  # N(x0, h) grows with h: it stays above the cap
+                return ceiling
+    return layer[0]
 
-    def count(x: object, h: int) -> int:
-        if h == 0:
-            return 1
-        if (x, h) not in memo:
-            memo[(x, h)] = 1 + sum(z * count(y, h - 1) for y in successors(x))
-        return memo[(x, h)]
 
-    return count(x0, horizon)
+def tree_log10_lower(
+    x0: Hashable, successors: Callable[[Hashable], Sequence[Hashable]], z: int, horizon: int
+) -> float:
+    """A lower bound on log10 N(x0, T): T log10(z a_min), a_min = min |A(x)| reachable."""
+    a_min = min(len(successors(x)) for x in _reachable(x0, successors))
+    return horizon * math.log10(max(z * a_min, 1))
 
 
-def exact_tree_size(problem: MOMDP, horizon: int) -> int:
+def describe_tree(
+    x0: Hashable,
+    successors: Callable[[Hashable], Sequence[Hashable]],
+    z: int,
+    horizon: int,
+    size: int,
+    cap: int,
+) -> str:
+    """'about N' or, above the cap, 'more than cap (at least 10^X)', for a message."""
+    if size <= cap:
+        return f"about {format_count(size)}"
+    lower = tree_log10_lower(x0, successors, z, horizon)
+    if lower > math.log10(cap) + 1:
+        return f"more than {format_count(cap)} (at least 10^{math.floor(lower)})"
+    return f"more than {format_count(cap)}"
+
+
+def exact_tree_size(problem: MOMDP, horizon: int, cap: int | None = None) -> int:
     """Belief nodes of the three belief trees ``mabsense exact`` builds.
 
     An upper bound (memoisation and zero-probability observations make the
     real count smaller): the tree of P from x_0, plus twice the tree of the
-    universal relaxation (P_u and P_k share beliefs but not values).
+    universal relaxation (P_u and P_k share beliefs but not values), whose
+    size is sum_{d <= T} B^d = (B^(T+1) - 1) / (B - 1), B = |A-hat| |Z|.
+    With ``cap`` the result saturates at cap + 1 (no huge power is formed).
     """
     z = len(problem.observations)
     successors = lambda x: [problem.successor[(x, a)] for a in problem.actions[x]]  # noqa: E731
-    branching = len(problem.action_order) * z
-    relaxed = sum(branching**d for d in range(horizon + 1))
-    return belief_tree_size(problem.x0, successors, z, horizon) + 2 * relaxed
+    tree = belief_tree_size(problem.x0, successors, z, horizon, cap)
+    return _with_relaxed(tree, len(problem.action_order) * z, horizon, cap)
+
+
+def monitoring_tree_size(spec: Monitoring, horizon: int, cap: int | None = None) -> int:
+    """:func:`exact_tree_size` of ``spec.to_momdp()``, from the spec alone (the joint
+    MOMDP is not built: internal states are cells, f_a(x) = a, |Z| = 2)."""
+    tree = belief_tree_size(spec.x0, spec.actions, 2, horizon, cap)
+    return _with_relaxed(tree, 2 * spec.cells, horizon, cap)
+
+
+def _with_relaxed(tree: int, branching: int, horizon: int, cap: int | None) -> int:
+    if cap is not None and branching > 1 and horizon * math.log10(branching) > math.log10(cap):
+        return cap + 1
+    relaxed = horizon + 1 if branching == 1 else (branching ** (horizon + 1) - 1) // (branching - 1)
+    total = tree + 2 * relaxed
+    return total if cap is None else min(total, cap + 1)
+
+
+def kernel_entries(spec: Monitoring) -> list[int]:
+    """K_a for every action a: the entries of the joint kernel p(y' | y, a) (module docstring)."""
+    moves = []
+    for i in range(spec.cells):
+        moves.append(
+            tuple(
+                sum(1 for row in chain_kernel(chain) for p in row if p)
+                for chain in (spec.sensed[i], spec.rest_chain(i))
+            )
+        )
+    out = []
+    for a in range(spec.cells):
+        k = 1
+        for i, (sensed, rest) in enumerate(moves):
+            k *= sensed if i == a else rest
+        out.append(k)
+    return out
+
+
+def exact_work(spec: Monitoring, nodes: int) -> int:
+    """Integer operations of ``mabsense exact`` over ``nodes`` belief nodes (module docstring)."""
+    entries = kernel_entries(spec)
+    return FRACTION_OPS * spec.cells * sum(entries) + nodes * (max(entries) + NODE_OPS)
+
+
+@dataclass(frozen=True)
+class DigitsBound:
+    """The digits bound D(T) of the module docstring, with its parts for a message.
+
+    Attributes:
+        digits: D(T), at most this many decimal digits in every integer factored.
+        cell: the cell i attaining the maximum.
+        prior: log10 P_i, chain: log10 C_i, noise: log10 O (decimal digits, as floats).
+    """
+
+    digits: int
+    cell: int
+    prior: float
+    chain: float
+    noise: float
+
+
+def _den_log10(*values: Fraction) -> float:
+    return math.log10(math.lcm(*(v.denominator for v in values)))
+
+
+def exact_digits(spec: Monitoring, horizon: int) -> DigitsBound:
+    """D(T): an upper bound on the decimal digits of every integer the exact reference
+    factors at ``horizon`` (module docstring), from the denominators of the inputs."""
+    noise = _den_log10(spec.q_minus, spec.q_plus)
+    best = None
+    for i in range(spec.cells):
+        prior = _den_log10(spec.prior[i])
+        chain = _den_log10(*spec.sensed[i], *spec.rest_chain(i))
+        log10 = prior + horizon * (chain + noise)
+        digits = math.floor(log10 + 1e-9) + 1
+        if best is None or digits > best.digits:
+            best = DigitsBound(digits, i, prior, chain, noise)
+    return best
+
+
+def exact_memory(spec: Monitoring, nodes: int, digits: int) -> int:
+    """Estimated peak bytes of ``mabsense exact`` over ``nodes`` belief nodes whose
+    integers have up to ``digits`` digits (module docstring; an estimate with a margin)."""
+    per_node = NODE_BYTES + 2**spec.cells * (ENTRY_BYTES + DIGIT_BYTES * digits)
+    return KERNEL_BYTES * sum(kernel_entries(spec)) + nodes * per_node
+
+
+def check_exact(
+    spec: Monitoring,
+    horizon: int,
+    *,
+    max_nodes: int,
+    max_digits: int = MAX_DIGITS,
+    max_work: int = MAX_WORK,
+    max_memory: int | None = None,
+) -> None:
+    """Refuse, before any work, an instance too large for ``mabsense exact``.
+
+    Checks, in order and in closed form (the joint MOMDP is not built): the joint
+    space and kernels (the limits of ``Monitoring.to_momdp``), the belief nodes of
+    the trees (``max_nodes``), the digits of the integers factored (``max_digits``),
+    the work (``max_work``) and the memory (``max_memory``, default
+    :func:`memory_limit`).  Raises :class:`LimitError` (or ``ProblemError`` for the
+    joint space, as ``to_momdp`` would) stating the estimate, the limit and the
+    option that raises it.
+    """
+    m = spec.cells
+    if m > MAX_JOINT_STATES.bit_length() - 1:
+        spec.to_momdp()  # raises its own "graph" error before building anything
+    if sum(kernel_entries(spec)) > MAX_KERNEL_ENTRIES:
+        raise LimitError(
+            "graph",
+            f"the joint transition kernels would hold {format_count(sum(kernel_entries(spec)))} "
+            f"entries; the exact reference handles at most {MAX_KERNEL_ENTRIES} (use mabsense "
+            "plan instead)",
+        )
+    size = monitoring_tree_size(spec, horizon, cap=max_nodes)
+    if size > max_nodes:
+        estimate = describe_tree(spec.x0, spec.actions, 2, horizon, size, max_nodes)
+        raise LimitError(
+            "horizon",
+            f"instance too large for the exact reference: {estimate} belief nodes at "
+            f"T={horizon} (limit {format_count(max_nodes)}; raise it with --max-nodes)",
+        )
+    bound = exact_digits(spec, horizon)
+    if bound.digits > max_digits:
+        raise LimitError(
+            "horizon",
+            f"the exact numbers reach up to {format_count(bound.digits)} digits at T={horizon} "
+            f"(cell {bound.cell}: {bound.prior:.0f} + T x ({bound.chain:.0f} + {bound.noise:.0f})"
+            f" digits of denominators); factoring integers of over {max_digits} digits can "
+            "take minutes (raise --max-digits, or use shorter fractions)",
+        )
+    work = exact_work(spec, size)
+    if work > max_work:
+        raise LimitError(
+            "horizon",
+            f"about {format_count(work)} exact operations for {format_count(size)} belief nodes "
+            f"and {2**m} joint values at T={horizon} (limit {format_count(max_work)}, about a "
+            "minute; raise it with --max-work)",
+        )
+    memory = exact_memory(spec, size, bound.digits)
+    limit, stated = memory_limit(max_memory)
+    if memory > limit:
+        raise LimitError(
+            "horizon",
+            f"the exact reference would need about {format_bytes(memory)} for "
+            f"{format_count(size)} belief nodes of {2**m} joint values at T={horizon}; {stated}",
+        )

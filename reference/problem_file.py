@@ -23,11 +23,19 @@ files record their horizon and gap there).
 Files are parsed as data only (``json``, no eval, no pickle).  Any malformed
 file raises :class:`ProblemFileError` naming the field; the CLI turns it into
 exit code 2.  Checked by tests/test_problem_file.py (hypothesis-fed).
+
+Sizes are checked before they are read: a file of more than :data:`MAX_FILE_BYTES`
+bytes is refused after reading that many (so ``/dev/zero`` is refused too), and a
+number written with more than :data:`MAX_NUMBER_CHARS` characters is refused before
+it is converted.  A UTF-8 byte-order mark at the start of a file is skipped.  Values
+quoted in messages are shortened (:func:`shown`), so every message is one short line
+(tests/test_faults_limits.py).
 """
 
 from __future__ import annotations
 
 import json
+import sys
 from collections.abc import Mapping
 from fractions import Fraction
 from pathlib import Path
@@ -36,11 +44,29 @@ from mabsense.reference.domains import Monitoring, grid_graph
 from mabsense.reference.exact import ExactValueError, as_fraction
 from mabsense.reference.model import ProblemError
 
-__all__ = ["MAX_CELLS", "ProblemFileError", "dump", "dumps", "load", "loads", "parse"]
+__all__ = [
+    "MAX_CELLS",
+    "MAX_FILE_BYTES",
+    "MAX_NUMBER_CHARS",
+    "ProblemFileError",
+    "dump",
+    "dumps",
+    "load",
+    "loads",
+    "parse",
+    "shown",
+]
 
 #: Files describing more cells than this are refused (fast/ handles 6x6 = 36
 #: easily; the exact reference refuses more than 12 at model construction).
 MAX_CELLS = 10_000
+#: Files longer than this are refused (a file of MAX_CELLS cells written with
+#: 20-character numbers has about 1 MB).
+MAX_FILE_BYTES = 16 * 2**20
+#: Numbers written with more characters than this are refused before conversion.
+MAX_NUMBER_CHARS = 1000
+#: Quoted values are cut to this many characters in messages.
+SHOWN_CHARS = 40
 
 _KEYS = {
     "domain",
@@ -70,6 +96,22 @@ class _Decimal(str):
     __slots__ = ()
 
 
+def shown(value: object) -> str:
+    """``repr(value)`` (``str`` for numbers), cut to SHOWN_CHARS characters for a message."""
+    return _cut_text(str(value) if isinstance(value, int | Fraction) else repr(value))
+
+
+def _key(key: str) -> str:
+    """A JSON key as a field name, cut to SHOWN_CHARS characters."""
+    return _cut_text(key)
+
+
+def _cut_text(text: str) -> str:
+    if len(text) <= SHOWN_CHARS:
+        return text
+    return f"{text[: SHOWN_CHARS - 10]}...({len(text)} characters)"
+
+
 def _reject_constant(name: str) -> None:
     raise ProblemFileError("json", f"{name} is not a finite number")
 
@@ -78,7 +120,7 @@ def _no_duplicates(pairs: list[tuple[str, object]]) -> dict:
     out: dict = {}
     for k, v in pairs:
         if k in out:
-            raise ProblemFileError(k, "is given twice")
+            raise ProblemFileError(_key(k), "is given twice")
         out[k] = v
     return out
 
@@ -86,16 +128,27 @@ def _no_duplicates(pairs: list[tuple[str, object]]) -> dict:
 def _number(value: object, field: str) -> Fraction:
     if isinstance(value, dict | list) or value is None:
         raise ProblemFileError(field, f"expected a number, got {_kind(value)}")
+    if isinstance(value, str) and len(value) > MAX_NUMBER_CHARS:
+        raise ProblemFileError(
+            field, f"a number of {len(value)} characters; at most {MAX_NUMBER_CHARS} are read"
+        )
     try:
         return as_fraction(value, field)
     except ExactValueError as error:
-        raise ProblemFileError(field, str(error).split(": ", 1)[1]) from None
+        raise ProblemFileError(field, _cut(str(error).split(": ", 1)[1])) from None
+
+
+def _cut(message: str) -> str:
+    """A message of ``as_fraction`` with its quoted value shortened."""
+    if len(message) <= 2 * SHOWN_CHARS + 40:
+        return message
+    return f"{message[:SHOWN_CHARS]}... is not a readable number"
 
 
 def _probability(value: object, field: str) -> Fraction:
     p = _number(value, field)
     if not 0 <= p <= 1:
-        raise ProblemFileError(field, f"{p} is outside [0, 1]")
+        raise ProblemFileError(field, f"{shown(p)} is outside [0, 1]")
     return p
 
 
@@ -107,9 +160,9 @@ def _integer(value: object, field: str) -> int:
 
 def _kind(value: object) -> str:
     if isinstance(value, _Decimal):
-        return f"the number {value}"
+        return f"the number {_cut_text(str(value))}"
     return {dict: "an object", list: "a list", str: "a string", type(None): "null"}.get(
-        type(value), repr(value)
+        type(value), shown(value)
     )
 
 
@@ -127,7 +180,7 @@ def _chains(value: object, m: int, field: str) -> tuple[tuple[Fraction, Fraction
         raise ProblemFileError(field, f'expected {{"p01": ..., "p11": ...}}, got {_kind(value)}')
     extra = set(value) - {"p01", "p11"}
     if extra:
-        raise ProblemFileError(f"{field}.{sorted(extra)[0]}", "unknown key")
+        raise ProblemFileError(f"{field}.{_key(sorted(extra)[0])}", "unknown key")
     for key in ("p01", "p11"):
         if key not in value:
             raise ProblemFileError(f"{field}.{key}", "is missing")
@@ -145,9 +198,13 @@ def _graph(data: Mapping) -> tuple[tuple[tuple[int, ...], ...], tuple[int, int] 
             raise ProblemFileError("grid", "expected [width, height]")
         w, h = (_integer(v, f"grid[{i}]") for i, v in enumerate(grid))
         if w < 1 or h < 1:
-            raise ProblemFileError("grid", f"width and height must be positive, got {w}x{h}")
+            raise ProblemFileError(
+                "grid", f"width and height must be positive, got {shown(w)}x{shown(h)}"
+            )
         if w * h > MAX_CELLS:
-            raise ProblemFileError("grid", f"{w * h} cells; at most {MAX_CELLS} are accepted")
+            raise ProblemFileError(
+                "grid", f"{shown(w * h)} cells; at most {MAX_CELLS} are accepted"
+            )
         g = grid_graph(w, h)
         return tuple(tuple(sorted(g.neighbors(i))) for i in range(w * h)), (w, h)
     graph = data["graph"]
@@ -161,7 +218,7 @@ def _graph(data: Mapping) -> tuple[tuple[tuple[int, ...], ...], tuple[int, int] 
     else:
         m = _integer(nodes, "graph.nodes")
     if not 1 <= m <= MAX_CELLS:
-        raise ProblemFileError("graph.nodes", f"expected 1..{MAX_CELLS} cells, got {m}")
+        raise ProblemFileError("graph.nodes", f"expected 1..{MAX_CELLS} cells, got {shown(m)}")
     edges = graph["edges"]
     if not isinstance(edges, list):
         raise ProblemFileError("graph.edges", f"expected a list of [i, j], got {_kind(edges)}")
@@ -186,9 +243,9 @@ def parse(data: object) -> Monitoring:
         raise ProblemFileError("file", f"expected a JSON object, got {_kind(data)}")
     unknown = set(data) - _KEYS
     if unknown:
-        raise ProblemFileError(sorted(unknown)[0], "unknown key")
+        raise ProblemFileError(_key(sorted(unknown)[0]), "unknown key")
     if data.get("domain") != "monitoring":
-        raise ProblemFileError("domain", f'expected "monitoring", got {data.get("domain")!r}')
+        raise ProblemFileError("domain", f'expected "monitoring", got {shown(data.get("domain"))}')
     for key in ("x0", "prior", "sensed", "unsensed", "q_minus", "q_plus", "gamma"):
         if key not in data:
             raise ProblemFileError(key, "is missing")
@@ -198,12 +255,12 @@ def parse(data: object) -> Monitoring:
     m = len(neighbors)
     x0 = _integer(data["x0"], "x0")
     if not 0 <= x0 < m:
-        raise ProblemFileError("x0", f"cell {x0} is not in 0..{m - 1}")
+        raise ProblemFileError("x0", f"cell {shown(x0)} is not in 0..{m - 1}")
     unsensed = data["unsensed"]
     if isinstance(unsensed, str):
         if unsensed not in ("stationary", "same"):
             raise ProblemFileError(
-                "unsensed", f'expected "stationary", "same" or chains, got {unsensed!r}'
+                "unsensed", f'expected "stationary", "same" or chains, got {shown(unsensed)}'
             )
         rest: str | tuple = unsensed
     else:
@@ -233,7 +290,11 @@ def loads(text: str) -> Monitoring:
 
 
 def loads_with_notes(text: str) -> tuple[Monitoring, dict]:
-    """Parse a problem and return it with its ``notes`` object ({} if absent)."""
+    """Parse a problem and return it with its ``notes`` object ({} if absent).
+
+    A leading byte-order mark (U+FEFF) is skipped.
+    """
+    text = text.removeprefix("\ufeff")
     try:
         data = json.loads(
             text,
@@ -248,7 +309,11 @@ def loads_with_notes(text: str) -> tuple[Monitoring, dict]:
     except ValueError as error:
         if isinstance(error, ProblemFileError):
             raise
-        raise ProblemFileError("json", f"unreadable number: {error}") from None
+        if "integer string conversion" in str(error):
+            raise ProblemFileError(
+                "json", f"an integer of more than {sys.get_int_max_str_digits()} digits"
+            ) from None
+        raise ProblemFileError("json", f"unreadable number: {_cut(str(error))}") from None
     problem = parse(data)
     return problem, dict(data.get("notes", {}))
 
@@ -259,11 +324,27 @@ def load(path: str | Path) -> Monitoring:
 
 
 def load_with_notes(path: str | Path) -> tuple[Monitoring, dict]:
-    """Read a problem file and its ``notes`` object."""
+    """Read a problem file and its ``notes`` object (UTF-8, with or without a BOM).
+
+    At most MAX_FILE_BYTES + 1 bytes are read; a longer file is refused.
+    """
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ProblemFileError("file", f"cannot read {path}: {error}") from None
+        with Path(path).open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ProblemFileError(
+                "file",
+                f"{shown(str(path))} has more than {MAX_FILE_BYTES} bytes (MAX_FILE_BYTES); "
+                f"a problem of {MAX_CELLS} cells needs far fewer",
+            )
+        text = raw.decode("utf-8-sig")
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise ProblemFileError("file", f"cannot read {shown(str(path))}: {reason}") from None
+    except UnicodeDecodeError as error:
+        raise ProblemFileError(
+            "file", f"cannot read {shown(str(path))}: not UTF-8 (byte {error.start})"
+        ) from None
     return loads_with_notes(text)
 
 

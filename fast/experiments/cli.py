@@ -16,7 +16,16 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from mabsense.options import UsageError, horizons, positive_int
+from mabsense.options import (
+    EXIT_INTERRUPTED,
+    UsageError,
+    byte_size,
+    horizons,
+    positive_int,
+    seconds,
+    seed,
+    writable_folder,
+)
 
 __all__ = ["portable_command", "register", "reports_folder"]
 
@@ -66,19 +75,42 @@ def reports_folder(explicit: str | None, full: bool, results: str | Path) -> Pat
 def _report_meta(meta: dict) -> dict:
     """The header fields of the reports, from a store's run description."""
     plan = meta.get("plan", {})
+    revisions = [r for r in meta.get("revisions", []) if r != meta.get("revision")]
+    revision = meta.get("revision", "?")
+    if revisions:
+        revision = f"{revision}`, resuming records of `{', '.join(revisions)}"
     return {
         **meta,
+        "revision": revision,
         "beliefs": plan.get("beliefs", "?"),
         "horizons": ", ".join(map(str, plan.get("horizons", []))),
     }
 
 
+def _existing(path: Path) -> Path:
+    """The nearest existing ancestor of ``path`` (itself if it exists)."""
+    path = path.absolute()
+    while not path.exists() and path.parent != path:
+        path = path.parent
+    return path
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    """``mabsense reproduce``: run (or resume) the experiments, then write the reports."""
+    """``mabsense reproduce``: run (or resume) the experiments, then write the reports.
+
+    Everything is validated before the store is touched: the plan, its sizes in
+    closed form (``runner.check_plan``), the output folders; then the store is
+    locked and bound to the plan (``store.ResultStore.claim``).  Ctrl-C stops the
+    run within seconds, keeps every finished task and prints the command that
+    resumes (exit code 130).
+    """
+    import shlex
+    import shutil
+
     from mabsense.fast.experiments.plan import Plan, describe, tasks
     from mabsense.fast.experiments.reports import write_reports
-    from mabsense.fast.experiments.runner import run_tasks
-    from mabsense.fast.experiments.store import ResultStore
+    from mabsense.fast.experiments.runner import Interrupted, check_plan, run_tasks
+    from mabsense.fast.experiments.store import DECISIONS, ResultStore
     from mabsense.reference.theory.report import git_revision
 
     try:
@@ -91,58 +123,88 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
-    store = ResultStore(Path(args.results) / "results.sqlite")
+    check_plan(
+        experiment,
+        max_nodes=args.max_nodes,
+        max_memory=args.max_memory,
+        workers=args.workers,
+        free_disk=shutil.disk_usage(_existing(Path(args.results))).free,
+    )
+    results = writable_folder(args.results, "--results")
+    folder = writable_folder(reports_folder(args.reports, args.full, args.results), "--reports")
+    command = portable_command("mabsense reproduce", args.argv)
+    resume = shlex.join(["mabsense", "reproduce", *args.argv])
+    store = ResultStore(results / "results.sqlite", holder=command, wait=args.wait)
     try:
-        try:
-            store.check_seed(args.seed)
-        except ValueError as error:
-            raise UsageError(str(error)) from None
-        todo = [t for t in tasks(experiment) if not store.done(t)]
+        store.claim(DECISIONS, describe(experiment))
+        todo = store.todo(experiment)
         total = len(tasks(experiment))
         print(
             f"{total - len(todo)} of {total} tasks already stored in {store.path}", file=sys.stderr
         )
+        meta = store.meta()
+        revision = git_revision()
+        earlier = [r for r in meta.get("revisions", [meta.get("revision")]) if r]
         store.set_meta(
             {
-                "seed": args.seed,
-                "command": portable_command("mabsense reproduce", args.argv),
-                "revision": git_revision(),
-                "plan": describe(experiment),
+                "command": command,
+                "revision": revision,
+                "revisions": sorted(set(earlier) | {revision}) if todo else earlier or [revision],
                 "full": bool(args.full),
             }
         )
-        run_tasks(
-            todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
-        )
+        try:
+            run_tasks(
+                todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
+            )
+        except Interrupted as stop:
+            stored = total - len(todo) + stop.stored
+            print(
+                f"mabsense reproduce: interrupted; {stored} of {total} tasks are stored in "
+                f"{store.path} ({stop.stored} in this run), none is lost",
+                file=sys.stderr,
+            )
+            print(f"resume with: {resume}", file=sys.stderr)
+            return EXIT_INTERRUPTED
         records, meta = store.records(experiment), store.meta()
     finally:
         store.close()
-    folder = reports_folder(args.reports, args.full, args.results)
-    for path in write_reports(records, _report_meta(meta), folder):
+    for path in write_reports(records, _report_meta(meta), folder, plan=experiment):
         print(f"wrote {path}")
     return 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """``mabsense report``: rewrite the reports from a store alone."""
-    from mabsense.fast.experiments.plan import from_description
-    from mabsense.fast.experiments.reports import write_reports
+    """``mabsense report``: rewrite the reports from a store alone, stating its coverage."""
+    from mabsense.fast.experiments.reports import coverage, write_reports
     from mabsense.fast.experiments.store import ResultStore
 
-    path = Path(args.results) / "results.sqlite"
+    results = Path(args.results)
+    if results.exists() and not results.is_dir():
+        raise UsageError(f"--results: {results} is a file, not a folder")
+    path = results / "results.sqlite"
     if not path.exists():
         raise UsageError(f"results: no stored results in {args.results} (run mabsense reproduce)")
-    store = ResultStore(path)
+    store = ResultStore(path, readonly=True)
     try:
-        meta = store.meta()
-        if "plan" not in meta:
+        experiment = store.plan()
+        if experiment is None:
             raise UsageError(f"results: {path} records no plan")
-        records = store.records(from_description(meta["plan"]))
+        records, meta = store.records(experiment), store.meta()
     finally:
         store.close()
-    folder = reports_folder(args.reports, bool(meta.get("full")), args.results)
-    for p in write_reports(records, _report_meta(meta), folder):
+    folder = writable_folder(
+        reports_folder(args.reports, bool(meta.get("full")), args.results), "--reports"
+    )
+    for p in write_reports(records, _report_meta(meta), folder, plan=experiment):
         print(f"wrote {p}")
+    cover = coverage(records, experiment)
+    if cover.stored < cover.total:
+        print(
+            f"mabsense report: {cover.stored} of {cover.total} tasks are stored; the reports "
+            "mark every figure computed from fewer records than planned",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -150,6 +212,21 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """``mabsense bench``: the exact reference's and the fast planners' benchmarks."""
     from tabulate import tabulate
 
+    if args.fast:
+        from mabsense.fast.experiments.benchmark import KINDS
+
+        unknown = sorted(set(args.fast) - set(KINDS))
+        if unknown:
+            raise UsageError(f"--fast: unknown kind {unknown[0][:40]!r}; expected any of {KINDS}")
+    if args.beliefs is not None:
+        from mabsense.reference.limits import format_bytes, memory_limit
+
+        limit, stated = memory_limit(None)
+        if args.beliefs * 36 * 8 * 4 > limit:
+            raise UsageError(
+                f"--beliefs: {args.beliefs} random beliefs of 36 cells need about "
+                f"{format_bytes(args.beliefs * 36 * 8 * 4)}; {stated.split(' (')[0]}"
+            )
     if args.exact or not args.fast:
         from mabsense.reference import benchmark as exact_benchmark
 
@@ -173,7 +250,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--case", choices=("1", "2", "all"), default="all")
     p.add_argument("--horizons", type=horizons, help="e.g. 1-6 (default 1-5, --full 1-6)")
     p.add_argument("--beliefs", type=positive_int, help="per configuration (100, --full 1000)")
-    p.add_argument("--seed", type=int, default=2015, help="seed of the experiment (2015)")
+    p.add_argument("--seed", type=seed, default=2015, help="seed of the experiment (2015)")
     p.add_argument("--workers", type=positive_int, default=1, help="local processes (1)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
     p.add_argument("--results", default="results", help="folder of the result store (results)")
@@ -182,6 +259,26 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="folder of the reports (default: reports with --full, else RESULTS/reports)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--max-nodes",
+        type=positive_int,
+        default=10**9,
+        help="refuse horizons whose exhaustive search tree exceeds this (default 1e9)",
+    )
+    p.add_argument(
+        "--max-memory",
+        type=byte_size,
+        metavar="SIZE",
+        help="refuse plans estimated above this memory, e.g. 4G (default: the smaller of 2G "
+        "and the available memory)",
+    )
+    p.add_argument(
+        "--wait",
+        type=seconds,
+        default=0.0,
+        metavar="SECONDS",
+        help="wait this long for another run holding the store (default 0: refuse at once)",
+    )
     p.set_defaults(run=cmd_reproduce)
 
     p = sub.add_parser("report", help="rewrite the reports from stored results alone")

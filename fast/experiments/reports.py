@@ -14,6 +14,14 @@ Conventions (also stated in the reports):
   are taken over the decisions where POMCP's action differed from optimal;
 * a bound is *invalid* at an instance when its root value is below V*(b) by
   more than 1e-9 (``bound_gap`` > 1e-9).
+
+Coverage (issue 10).  Given the run's plan, every report states in its header
+how many of the plan's tasks are stored ("N of M tasks stored"), and every
+figure computed from fewer records than the plan asks for is followed by
+"(n of N)", its records and the records planned for it (:func:`_mark`; figures
+carry the same in their titles).  A case of the plan with no stored records gets
+a report that says so, so no older report of that case stays behind.  Checked by
+tests/test_faults_reports.py.
 """
 
 from __future__ import annotations
@@ -21,7 +29,9 @@ from __future__ import annotations
 import statistics
 from collections import defaultdict
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -33,7 +43,10 @@ from mabsense.fast.experiments import paper
 from mabsense.fast.experiments.runner import AGREE_TOL
 from mabsense.fast.experiments.stats import wilson_interval
 
-__all__ = ["write_reports"]
+if TYPE_CHECKING:
+    from mabsense.fast.experiments.plan import Plan
+
+__all__ = ["Coverage", "coverage", "write_reports"]
 
 BOUND_NAMES = {
     "pu": "P_u greedy (paper)",
@@ -42,6 +55,62 @@ BOUND_NAMES = {
     "whittle-k": "Lagrangian k-step (valid)",
 }
 DYNAMICS = ("slow", "medium", "fast")
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """How much of a plan the records cover.
+
+    Attributes:
+        beliefs: records planned per (configuration, planner, horizon).
+        horizons: the plan's horizons.
+        configs: the plan's configurations.
+        stored: tasks whose records are all stored; per configuration in ``by_config``.
+        total: tasks of the plan.
+        by_config: {configuration: (stored, planned) tasks}.
+    """
+
+    beliefs: int
+    horizons: tuple[int, ...]
+    configs: tuple[str, ...]
+    stored: int
+    total: int
+    by_config: dict[str, tuple[int, int]]
+
+    def tasks(self, configs: Iterable[str]) -> tuple[int, int]:
+        """(stored, planned) tasks of some configurations."""
+        pairs = [self.by_config[c] for c in configs if c in self.by_config]
+        return sum(p[0] for p in pairs), sum(p[1] for p in pairs)
+
+
+def coverage(records: Iterable[dict], plan: Plan) -> Coverage:
+    """The :class:`Coverage` of ``records`` (already restricted to ``plan``) against ``plan``."""
+    from mabsense.fast.experiments.plan import planner_names
+
+    count: dict[tuple[str, int], int] = defaultdict(int)
+    for r in records:
+        count[(r["config"], r["instance"])] += 1
+    by_config = {}
+    for c in plan.configs:
+        full = len(set(plan.horizons)) * len(set(planner_names(c, plan)))
+        done = sum(1 for (config, _), n in count.items() if config == c and n >= full)
+        by_config[c] = (done, plan.beliefs)
+    stored = sum(d for d, _ in by_config.values())
+    return Coverage(
+        beliefs=plan.beliefs,
+        horizons=tuple(sorted(set(plan.horizons))),
+        configs=tuple(plan.configs),
+        stored=stored,
+        total=plan.beliefs * len(plan.configs),
+        by_config=by_config,
+    )
+
+
+def _mark(text: str, n: int, planned: int | None) -> str:
+    """A figure computed from n records, followed by "(n of N)" when fewer than the N planned."""
+    if planned is None or n >= planned:
+        return text
+    return f"{text} ({n} of {planned})"
 
 
 def _group(records: Iterable[dict], *keys: str) -> dict[tuple, list[dict]]:
@@ -74,15 +143,19 @@ def _mean(values: Iterable[float]) -> float:
 # -- sections ---------------------------------------------------------------------
 
 
-def table_i(records: list[dict]) -> list[str]:
+def table_i(records: list[dict], planned: int | None = None) -> list[str]:
     """Table I: mean exhaustive nodes per T, ours beside the paper's."""
     by_t = _group([r for r in records if r["planner"] == "exhaustive"], "horizon")
     hs = sorted(t for (t,) in by_t)
+
+    def ours(field: str, t: int) -> str:
+        rs = by_t[(t,)]
+        return _mark(_num(_mean(r[field] for r in rs)), len(rs), planned)
+
     rows = [
         ["paper (nodes expanded)"] + [_num(paper.TABLE_I_NODES.get(t)) for t in hs],
-        ["ours: action nodes (b, a)"]
-        + [_num(_mean(r["action_nodes"] for r in by_t[(t,)])) for t in hs],
-        ["ours: belief nodes"] + [_num(_mean(r["belief_nodes"] for r in by_t[(t,)])) for t in hs],
+        ["ours: action nodes (b, a)"] + [ours("action_nodes", t) for t in hs],
+        ["ours: belief nodes"] + [ours("belief_nodes", t) for t in hs],
     ]
     return [
         "## Table I: average number of nodes of the exhaustive search",
@@ -103,17 +176,26 @@ def _num(x: float | None) -> str:
     return f"{x:.2e}" if x >= 1000 else f"{x:.1f}"
 
 
-def agreement(records: list[dict], planners: list[str], label: Callable[[str], str]) -> list[str]:
+def agreement(
+    records: list[dict],
+    planners: list[str],
+    label: Callable[[str], str],
+    planned: int | None = None,
+) -> list[str]:
     """Rows: planner; columns: T; cells: % agreeing with the optimum [95% CI]."""
     by = _group(records, "planner", "horizon")
     hs = _horizons(records)
     rows = [
-        [label(p)] + [_pct(by[(p, t)]) if by.get((p, t)) else "-" for t in hs] for p in planners
+        [label(p)]
+        + [_mark(_pct(by[(p, t)]), len(by[(p, t)]), planned) if by.get((p, t)) else "-" for t in hs]
+        for p in planners
     ]
     return [_table(rows, ["", *[f"T={t}" for t in hs]]), ""]
 
 
-def nodes_and_time(records: list[dict], planners: list[str]) -> list[str]:
+def nodes_and_time(
+    records: list[dict], planners: list[str], planned: int | None = None
+) -> list[str]:
     """Mean action nodes and mean/median milliseconds per decision, per planner and T."""
     by = _group(records, "planner", "horizon")
     hs = _horizons(records)
@@ -126,10 +208,11 @@ def nodes_and_time(records: list[dict], planners: list[str]) -> list[str]:
                 cells.append("-")
                 continue
             ms = [1000 * r["seconds"] for r in rs]
-            cells.append(
+            text = (
                 f"{_num(_mean(r['action_nodes'] for r in rs))} / "
                 f"{_mean(ms):.2f} / {statistics.median(ms):.2f}"
             )
+            cells.append(_mark(text, len(rs), planned))
         rows.append([p, *cells])
     return [
         "Cells: mean action nodes / mean ms / median ms per decision.",
@@ -139,7 +222,7 @@ def nodes_and_time(records: list[dict], planners: list[str]) -> list[str]:
     ]
 
 
-def tightness(records: list[dict], bounds: list[str]) -> list[str]:
+def tightness(records: list[dict], bounds: list[str], planned: int | None = None) -> list[str]:
     """Mean and worst root bound / V* per bound and T."""
     by = _group([r for r in records if "root_bound" in r], "planner", "horizon")
     hs = _horizons(records)
@@ -147,12 +230,10 @@ def tightness(records: list[dict], bounds: list[str]) -> list[str]:
     for b in bounds:
         cells = []
         for t in hs:
-            ratios = [
-                r["root_bound"] / r["v_star"]
-                for r in by.get((f"rtbss-{b}", t), [])
-                if r["v_star"] > 0
-            ]
-            cells.append(f"{_mean(ratios):.4f} / {max(ratios):.4f}" if ratios else "-")
+            rs = by.get((f"rtbss-{b}", t), [])
+            ratios = [r["root_bound"] / r["v_star"] for r in rs if r["v_star"] > 0]
+            text = f"{_mean(ratios):.4f} / {max(ratios):.4f}" if ratios else "-"
+            cells.append(_mark(text, len(rs), planned) if rs else text)
         rows.append([BOUND_NAMES[b], *cells])
     return [
         "Cells: mean / worst (largest) root bound divided by V*; a ratio below 1 is an invalid "
@@ -164,7 +245,11 @@ def tightness(records: list[dict], bounds: list[str]) -> list[str]:
 
 
 def violations(
-    records: list[dict], bounds: list[str], config_label: Callable[[str], str]
+    records: list[dict],
+    bounds: list[str],
+    config_label: Callable[[str], str],
+    planned: int | None = None,
+    groups: int = 1,
 ) -> list[str]:
     """Every (instance, T) where a bound fell below V* or RTBSS lost optimality."""
     bad = [
@@ -181,7 +266,15 @@ def violations(
         n = sum(
             1 for r in records if (r["config"], r["planner"], r["horizon"]) == (config, planner, t)
         )
-        count_rows.append([config_label(config), planner, t, f"{invalid}/{n}", f"{lost}/{n}"])
+        count_rows.append(
+            [
+                config_label(config),
+                planner,
+                t,
+                _mark(f"{invalid}/{n}", n, planned),
+                _mark(f"{lost}/{n}", n, planned),
+            ]
+        )
     lines = [
         "### Counts",
         "",
@@ -215,12 +308,14 @@ def violations(
         ]
     for b in bounds:
         n_bad = sum(1 for r in bad if r["planner"] == f"rtbss-{b}")
-        lines.append(f"- {BOUND_NAMES[b]}: {n_bad} violating decisions.")
+        n = sum(1 for r in records if r["planner"] == f"rtbss-{b}")
+        total = None if planned is None else planned * groups
+        lines.append(f"- {BOUND_NAMES[b]}: {_mark(str(n_bad), n, total)} violating decisions.")
     lines.append("")
     return lines
 
 
-def scatter_fig1(records: list[dict], path: Path) -> None:
+def scatter_fig1(records: list[dict], path: Path, partial: str = "") -> None:
     """Fig. 1: RTBSS nodes with the P_u bound (x) against the P_k bound (y), T >= 3."""
     by = _group(records, "instance", "horizon", "planner")
     fig, ax = plt.subplots(figsize=(5, 5))
@@ -241,7 +336,7 @@ def scatter_fig1(records: list[dict], path: Path) -> None:
         yscale="log",
         xlabel="action nodes, P_u bound",
         ylabel="action nodes, P_k bound",
-        title="RTBSS nodes (Case 1)",
+        title=f"RTBSS nodes (Case 1){partial}",
     )
     if ax.get_legend_handles_labels()[0]:
         ax.legend()
@@ -250,7 +345,7 @@ def scatter_fig1(records: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def runtime_fig2(records: list[dict], path: Path, planners: list[str]) -> None:
+def runtime_fig2(records: list[dict], path: Path, planners: list[str], partial: str = "") -> None:
     """Fig. 2: mean runtime per decision (ms) against T, medium dynamics."""
     by = _group(records, "planner", "horizon")
     fig, ax = plt.subplots(figsize=(5, 4))
@@ -266,7 +361,7 @@ def runtime_fig2(records: list[dict], path: Path, planners: list[str]) -> None:
         yscale="log",
         xlabel="horizon T",
         ylabel="mean ms per decision",
-        title="Runtime per decision (Case 2, medium)",
+        title=f"Runtime per decision (Case 2, medium){partial}",
     )
     ax.legend()
     fig.tight_layout()
@@ -274,15 +369,22 @@ def runtime_fig2(records: list[dict], path: Path, planners: list[str]) -> None:
     plt.close(fig)
 
 
-def run_time(records: list[dict], label: Callable[[str], str]) -> list[str]:
+def run_time(
+    records: list[dict], label: Callable[[str], str], planned: int | None = None
+) -> list[str]:
     """Total planner seconds per configuration and planner (wall time of the searches)."""
     by = _group(records, "config", "planner")
     configs = sorted({c for c, _ in by})
     planners = sorted({p for _, p in by}, key=_planner_order)
+
+    def total(rs: list[dict], n_planners: int = 1) -> str:
+        text = f"{sum(r['seconds'] for r in rs):.2f}"
+        return _mark(text, len(rs), None if planned is None else planned * n_planners)
+
     rows = [
         [label(c)]
-        + [f"{sum(r['seconds'] for r in by.get((c, p), [])):.2f}" for p in planners]
-        + [f"{sum(r['seconds'] for p in planners for r in by.get((c, p), [])):.2f}"]
+        + [total(by.get((c, p), [])) for p in planners]
+        + [total([r for p in planners for r in by.get((c, p), [])], len(planners))]
         for c in configs
     ]
     return [
@@ -307,8 +409,8 @@ def _planner_order(name: str) -> tuple:
 # -- the two reports --------------------------------------------------------------------
 
 
-def _header(title: str, meta: dict) -> list[str]:
-    return [
+def _header(title: str, meta: dict, stored: tuple[int, int] | None = None) -> list[str]:
+    lines = [
         f"# {title}",
         "",
         f"Generated by `{meta.get('command', '?')}` (seed {meta.get('seed', '?')}) at git "
@@ -317,11 +419,45 @@ def _header(title: str, meta: dict) -> list[str]:
         "`mabsense report`.",
         "",
     ]
+    if stored is not None:
+        done, total = stored
+        lines += [f"Coverage: {done} of {total} tasks stored.", ""]
+        if done < total:
+            lines += [
+                "**Partial results:** the run stopped before its plan was done. A figure "
+                "followed by (n of N) is computed from n of the N records planned for it.",
+                "",
+            ]
+    return lines
 
 
-def case1(records: list[dict], meta: dict, folder: Path) -> str:
+def _partial(rs: list[dict], planned: int | None, groups: int) -> str:
+    """A figure title's note when its records are fewer than planned."""
+    if planned is None or len(rs) >= planned * groups:
+        return ""
+    return f" ({len(rs)} of {planned * groups} records)"
+
+
+def _empty(title: str, meta: dict, stored: tuple[int, int], case: str) -> str:
+    """The report of a case of the plan without any stored record."""
+    lines = _header(title, meta, stored)
+    lines += [
+        f"No records of {case} are stored yet (0 of {stored[1]} tasks): nothing is reported. "
+        f"Run `{meta.get('command', 'mabsense reproduce')}` again to compute them.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def case1(records: list[dict], meta: dict, folder: Path, cover: Coverage | None = None) -> str:
     """The Case 1 report (Tables I-III, Fig. 1, agreement, violations, valid bounds)."""
     rs = [r for r in records if r["config"] == "1"]
+    title = "Case 1: Properties 1-3 satisfied (r_i stationary)"
+    stored = None if cover is None else cover.tasks(["1"])
+    if not rs and stored is not None:
+        return _empty(title, meta, stored, "Case 1")
+    planned = None if cover is None else cover.beliefs
+    hs = len(cover.horizons) if cover is not None else 1
     bounds = sorted(
         {r["planner"].removeprefix("rtbss-") for r in rs if r["planner"].startswith("rtbss-")},
         key=list(BOUND_NAMES).index,
@@ -332,9 +468,11 @@ def case1(records: list[dict], meta: dict, folder: Path) -> str:
     )
     figure = folder / "figures" / "case1_fig1_nodes.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
-    scatter_fig1(rs, figure)
-    lines = _header("Case 1: Properties 1-3 satisfied (r_i stationary)", meta)
-    lines += table_i(rs)
+    pairs = [r for r in rs if r["planner"] == "rtbss-pu" and r["horizon"] >= 3]
+    wanted = len([t for t in (cover.horizons if cover else ()) if t >= 3])
+    scatter_fig1(rs, figure, _partial(pairs, planned, wanted))
+    lines = _header(title, meta, stored)
+    lines += table_i(rs, planned)
     lines += [
         "## Fig. 1: RTBSS nodes with the P_u and the P_k bound",
         "",
@@ -347,13 +485,13 @@ def case1(records: list[dict], meta: dict, folder: Path) -> str:
         "",
     ]
     lines += agreement(
-        rs, [f"rtbss-{b}" for b in bounds], lambda p: BOUND_NAMES[p.split("-", 1)[1]]
+        rs, [f"rtbss-{b}" for b in bounds], lambda p: BOUND_NAMES[p.split("-", 1)[1]], planned
     )
     lines += ["## Nodes and time per decision", ""]
-    lines += nodes_and_time(rs, ["exhaustive"] + [f"rtbss-{b}" for b in bounds] + pomcp)
+    lines += nodes_and_time(rs, ["exhaustive"] + [f"rtbss-{b}" for b in bounds] + pomcp, planned)
     lines += ["## Tightness of the bounds at the root", ""]
-    lines += tightness(rs, bounds)
-    lines += pomcp_tables(rs, pomcp)
+    lines += tightness(rs, bounds, planned)
+    lines += pomcp_tables(rs, pomcp, planned)
     lines += ["## Bound violations and non-optimal RTBSS actions", ""]
     lines += [
         "Case 1 satisfies Properties 1-3, yet the exact reference shows that the paper's greedy "
@@ -361,12 +499,12 @@ def case1(records: list[dict], meta: dict, folder: Path) -> str:
         "this run is listed.",
         "",
     ]
-    lines += violations(rs, bounds, lambda c: "Case 1")
-    lines += run_time(rs, lambda c: "Case 1")
+    lines += violations(rs, bounds, lambda c: "Case 1", planned, hs)
+    lines += run_time(rs, lambda c: "Case 1", None if planned is None else planned * hs)
     return "\n".join(lines)
 
 
-def pomcp_tables(records: list[dict], pomcp: list[str]) -> list[str]:
+def pomcp_tables(records: list[dict], pomcp: list[str], planned: int | None = None) -> list[str]:
     """Tables II and III: POMCP agreement and loss, ours beside the paper's."""
     by = _group(records, "planner", "horizon")
     hs = _horizons(records, 2)
@@ -375,13 +513,24 @@ def pomcp_tables(records: list[dict], pomcp: list[str]) -> list[str]:
         n = int(p.split("-")[1])
         paper_agree = paper.TABLE_II_POMCP_AGREEMENT.get(n, {})
         agree_rows.append(
-            [f"{n}"] + [f"{_pct(by[(p, t)])} (paper {paper_agree.get(t, '-')})" for t in hs]
+            [f"{n}"]
+            + [
+                f"{_mark(_pct(by[(p, t)]), len(by[(p, t)]), planned)} "
+                f"(paper {paper_agree.get(t, '-')})"
+                if by.get((p, t))
+                else "-"
+                for t in hs
+            ]
         )
         cells = []
         for t in hs:
+            if not by.get((p, t)):
+                cells.append("-")
+                continue
             lost = [r["loss"] for r in by[(p, t)] if not r["agree"]]
             ref = paper.TABLE_III_POMCP_LOSS.get(n, {}).get(t)
             ours = f"{_mean(lost):.4f} / {max(lost):.4f}" if lost else "0 / 0"
+            ours = _mark(ours, len(by[(p, t)]), planned)
             cells.append(ours + (f" (paper {ref[0]:.4f} / {ref[1]:.4f})" if ref else ""))
         loss_rows.append([f"{n}", *cells])
     return [
@@ -396,9 +545,16 @@ def pomcp_tables(records: list[dict], pomcp: list[str]) -> list[str]:
     ]
 
 
-def case2(records: list[dict], meta: dict, folder: Path) -> str:
+def case2(records: list[dict], meta: dict, folder: Path, cover: Coverage | None = None) -> str:
     """The Case 2 report (Table IV, Fig. 2, violations, valid bounds)."""
     rs = [r for r in records if r["config"].startswith("2-")]
+    title = "Case 2: Property 2 not satisfied (r_i = w_i)"
+    configs = [c for c in (cover.configs if cover else ()) if c.startswith("2-")]
+    stored = None if cover is None else cover.tasks(configs)
+    if not rs and stored is not None:
+        return _empty(title, meta, stored, "Case 2")
+    planned = None if cover is None else cover.beliefs
+    n_h = len(cover.horizons) if cover is not None else 1
     bounds = sorted(
         {r["planner"].removeprefix("rtbss-") for r in rs if r["planner"].startswith("rtbss-")},
         key=list(BOUND_NAMES).index,
@@ -406,8 +562,9 @@ def case2(records: list[dict], meta: dict, folder: Path) -> str:
     figure = folder / "figures" / "case2_fig2_runtime.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
     medium = [r for r in rs if r["config"] == "2-medium"]
-    runtime_fig2(medium, figure, ["exhaustive"] + [f"rtbss-{b}" for b in bounds])
-    lines = _header("Case 2: Property 2 not satisfied (r_i = w_i)", meta)
+    fig_planners = ["exhaustive"] + [f"rtbss-{b}" for b in bounds]
+    runtime_fig2(medium, figure, fig_planners, _partial(medium, planned, n_h * len(fig_planners)))
+    lines = _header(title, meta, stored)
     lines += ["## Table IV: RTBSS agreement with the optimal action", ""]
     hs = _horizons(rs, 2)
     by = _group(rs, "config", "planner", "horizon")
@@ -418,7 +575,11 @@ def case2(records: list[dict], meta: dict, folder: Path) -> str:
             rows.append(
                 [d, BOUND_NAMES[b]]
                 + [
-                    f"{_pct(by[(f'2-{d}', f'rtbss-{b}', t)])}"
+                    _mark(
+                        _pct(by[(f"2-{d}", f"rtbss-{b}", t)]),
+                        len(by[(f"2-{d}", f"rtbss-{b}", t)]),
+                        planned,
+                    )
                     + (f" (paper {ref[t]:.1f}%)" if t in ref else "")
                     if by.get((f"2-{d}", f"rtbss-{b}", t))
                     else "-"
@@ -436,25 +597,41 @@ def case2(records: list[dict], meta: dict, folder: Path) -> str:
         sub = [r for r in rs if r["config"] == f"2-{d}"]
         if sub:
             lines += [f"## Nodes, time and tightness: {d} dynamics", ""]
-            lines += nodes_and_time(sub, ["exhaustive"] + [f"rtbss-{b}" for b in bounds])
-            lines += tightness(sub, bounds)
+            lines += nodes_and_time(sub, ["exhaustive"] + [f"rtbss-{b}" for b in bounds], planned)
+            lines += tightness(sub, bounds, planned)
     lines += ["## Bound violations and non-optimal RTBSS actions", ""]
-    lines += violations(rs, bounds, lambda c: c.removeprefix("2-"))
-    lines += run_time(rs, lambda c: f"Case 2, {c.removeprefix('2-')}")
+    lines += violations(
+        rs, bounds, lambda c: c.removeprefix("2-"), planned, n_h * max(len(configs), 1)
+    )
+    lines += run_time(
+        rs, lambda c: f"Case 2, {c.removeprefix('2-')}", None if planned is None else planned * n_h
+    )
     return "\n".join(lines)
 
 
-def write_reports(records: list[dict], meta: dict, folder: str | Path = "reports") -> list[Path]:
-    """Write case1.md and/or case2.md (whichever configurations the records hold)."""
+def write_reports(
+    records: list[dict], meta: dict, folder: str | Path = "reports", plan: Plan | None = None
+) -> list[Path]:
+    """Write case1.md and/or case2.md.
+
+    Without ``plan``: the cases the records hold.  With ``plan``: every case of the
+    plan, each with its coverage (module docstring), a case without records
+    included.
+    """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    cover = None if plan is None else coverage(records, plan)
+    if cover is None:
+        cases = {
+            "1": any(r["config"] == "1" for r in records),
+            "2": any(r["config"].startswith("2-") for r in records),
+        }
+    else:
+        cases = {"1": "1" in cover.configs, "2": any(c.startswith("2-") for c in cover.configs)}
     written = []
-    if any(r["config"] == "1" for r in records):
-        path = folder / "case1.md"
-        path.write_text(case1(records, meta, folder), encoding="utf-8")
-        written.append(path)
-    if any(r["config"].startswith("2-") for r in records):
-        path = folder / "case2.md"
-        path.write_text(case2(records, meta, folder), encoding="utf-8")
-        written.append(path)
+    for case, make in (("1", case1), ("2", case2)):
+        if cases[case]:
+            path = folder / f"case{case}.md"
+            path.write_text(make(records, meta, folder, cover), encoding="utf-8")
+            written.append(path)
     return written

@@ -14,27 +14,66 @@ upper bound U(b) and ``bound_gap`` = V*(b) - U(b) (> 0: the bound is invalid
 at the root).
 
 Records go to the store (module ``store``) as soon as a task finishes.
+
+Interrupts (issue 10; tests/test_faults_interrupt.py).  While :func:`run_tasks`
+runs, the first SIGINT (Ctrl-C) or SIGTERM raises KeyboardInterrupt in the
+parent, and every later one is ignored until it has stopped, so a second Ctrl-C
+cannot break the clean-up.  A signal during a store commit is delivered after it.
+Worker processes ignore SIGINT from their first instruction (they are forked
+with SIGINT ignored, and their initializer ignores it again): only the parent
+decides, so no worker dies half-way through a result it is sending and no queue
+is left locked.  On the interrupt the parent stores every result that has
+arrived, cancels the pending tasks and terminates the workers (SIGTERM, then
+SIGKILL after STOP_SECONDS), so the run stops within seconds with any number of
+workers; the records of the finished tasks are kept, and a rerun computes the
+rest, each record depending on (seed, key) only, so the resumed store equals an
+uninterrupted one.  :class:`Interrupted` reports how many tasks were stored.
 """
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing
+import signal
+import threading
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm import tqdm
 
-from mabsense.fast.experiments.plan import CONFIG_ID, Task, instance_rng
+from mabsense.fast.experiments.plan import CONFIG_ID, Plan, Task, instance_rng, planner_names
 from mabsense.fast.experiments.store import ResultStore
 
 if TYPE_CHECKING:
     from mabsense.fast.search.planners import Decision, Planner
 
-__all__ = ["AGREE_TOL", "run_task", "run_tasks"]
+__all__ = ["AGREE_TOL", "Interrupted", "TaskFailed", "check_plan", "run_task", "run_tasks"]
 
 #: A planner's action agrees with the optimum when its Q* is within this of V*.
 AGREE_TOL = 1e-9
+#: Seconds a terminated worker gets before it is killed.
+STOP_SECONDS = 2.0
+#: Bytes of one record held in memory (a dict of ~15 fields, with the report's share;
+#: measured about 1 KB) and on disk (its JSON text, key columns and index; about 450 B).
+RECORD_MEMORY = 1500
+RECORD_DISK = 700
+
+
+class Interrupted(Exception):
+    """Ctrl-C (or SIGTERM) stopped :func:`run_tasks`; ``stored`` of ``total`` tasks of
+    this call were stored."""
+
+    def __init__(self, stored: int, total: int) -> None:
+        super().__init__(f"interrupted after storing {stored} of {total} tasks")
+        self.stored = stored
+        self.total = total
+
+
+class TaskFailed(RuntimeError):
+    """A task raised (a bug) or a worker process died; the finished tasks are stored."""
 
 
 def _settings(name: str) -> Planner:
@@ -104,11 +143,136 @@ def _record(
     return record
 
 
+def check_plan(
+    plan: Plan,
+    *,
+    max_nodes: int,
+    max_memory: int | None = None,
+    workers: int = 1,
+    free_disk: int | None = None,
+) -> int:
+    """Refuse, in closed form and before anything is written, a plan too large to run.
+
+    Checks the largest horizon of every planner of the plan on the paper's grid from
+    its centre cell (the most actions, so the largest tree): depth, full tree
+    against ``max_nodes`` and the Whittle arm trees
+    (``fast.search.limits.check_search``); then the memory of the records (held
+    for the reports, RECORD_MEMORY each) and of ``workers`` searches against
+    ``max_memory`` (``reference.limits.memory_limit``), and their disk space
+    (RECORD_DISK each) against ``free_disk``.  Raises ``LimitError`` naming the
+    option; returns the number of records of the plan.
+    """
+    from mabsense.fast.experiments.instances import centre_cell, paper_instance
+    from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.fast.search.limits import check_search, search_memory
+    from mabsense.reference.limits import LimitError, format_bytes, format_count, memory_limit
+
+    records = sum(
+        plan.beliefs * len(set(plan.horizons)) * len(planner_names(c, plan)) for c in plan.configs
+    )
+    horizon = max(plan.horizons)
+    config = plan.configs[0]
+    spec = paper_instance(instance_rng(plan.seed, config, 0), config).with_x0(centre_cell())
+    problem = FactoredProblem.from_monitoring(spec)
+    search = 0
+    for name in sorted({n for c in plan.configs for n in planner_names(c, plan)}):
+        settings = _settings(name)
+        try:
+            check_search(problem, settings, horizon, max_nodes=max_nodes, max_memory=2**62)
+        except LimitError as error:
+            raise LimitError("horizons", f"{name}: {str(error).split(': ', 1)[1]}") from None
+        search = max(search, search_memory(problem, settings, horizon).total)
+    memory = records * RECORD_MEMORY + workers * search
+    limit, stated = memory_limit(max_memory)
+    tasks_n = plan.beliefs * len(plan.configs)
+    if memory > limit:
+        raise LimitError(
+            "beliefs",
+            f"{format_count(tasks_n)} tasks with {format_count(records)} records need about "
+            f"{format_bytes(memory)} of memory for the reports and {workers} worker(s); {stated}",
+        )
+    if free_disk is not None and records * RECORD_DISK > free_disk:
+        raise LimitError(
+            "beliefs",
+            f"{format_count(records)} records need about {format_bytes(records * RECORD_DISK)} "
+            f"on disk; the --results folder has {format_bytes(free_disk)} free",
+        )
+    return records
+
+
 def _warm_up() -> None:
     """Compile (or load from numba's cache) every kernel, so no record times the JIT."""
     from mabsense.fast.search.planners import warm_up
 
     warm_up()
+
+
+def _worker_init() -> None:
+    """A worker's initializer: ignore SIGINT, die at once on SIGTERM (module docstring),
+    then warm up."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _warm_up()
+
+
+class _Signals:
+    """The parent's SIGINT/SIGTERM handling during a run (module docstring)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.deferring = False
+        self.pending = False
+        self._previous: dict = {}
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.count += 1
+        if self.count > 1:
+            return  # already stopping: a second Ctrl-C changes nothing
+        if self.deferring:
+            self.pending = True
+            return
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+
+    @contextlib.contextmanager
+    def deferred(self) -> Iterator[None]:
+        """A block (a store commit) that a first signal does not cut; it is raised after."""
+        self.deferring = True
+        try:
+            yield
+        finally:
+            self.deferring = False
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def forking(self) -> Iterator[None]:
+        """A block that forks the workers: they start with SIGINT ignored and SIGTERM
+        at its default (so that terminating a worker ends it even inside numba code)."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = {
+            signal.SIGINT: signal.signal(signal.SIGINT, signal.SIG_IGN),
+            signal.SIGTERM: signal.signal(signal.SIGTERM, signal.SIG_DFL),
+        }
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 def run_tasks(
@@ -123,42 +287,190 @@ def run_tasks(
 
     ``workers`` > 1 uses local processes; ``scheduler`` (an address) uses a
     Dask distributed cluster instead.  Progress with ETA goes to stderr.
+    Raises :class:`Interrupted` after Ctrl-C or SIGTERM and :class:`TaskFailed`
+    when a task fails; either way every finished task is stored first and the
+    workers are stopped (module docstring).
     """
-    bar = tqdm(total=len(todo), desc="tasks", unit="task", disable=not progress)
-    try:
-        for records in _execute(todo, workers, scheduler):
-            store.add(records)
-            bar.update()
-    finally:
-        bar.close()
-
-
-def _execute(todo: Sequence[Task], workers: int, scheduler: str | None) -> Iterator[list[dict]]:
     if not todo:
         return
-    _warm_up()  # fills numba's on-disk cache once, before any worker loads it
-    if scheduler is not None:
-        yield from _execute_dask(todo, scheduler)
-    elif workers > 1:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_warm_up) as pool:
-            futures = [pool.submit(run_task, t) for t in todo]
-            for future in as_completed(futures):
-                yield future.result()
-    else:
-        for t in todo:
-            yield run_task(t)
+    stored = 0
+    with _Signals() as signals:
+        executor = _executor(todo, workers, scheduler, signals)
+        bar = None
+        try:
+            executor.start()
+            bar = tqdm(total=len(todo), desc="tasks", unit="task", disable=not progress)
+            for records in executor.results():
+                with signals.deferred():
+                    store.add(records)
+                stored += 1
+                bar.update()
+        except KeyboardInterrupt:
+            for records in executor.arrived():
+                store.add(records)
+                stored += 1
+            raise Interrupted(stored, len(todo)) from None
+        except TaskFailed:
+            for records in executor.arrived():
+                store.add(records)
+            raise
+        finally:
+            executor.stop()
+            if bar is not None:
+                bar.close()
 
 
-def _execute_dask(todo: Sequence[Task], scheduler: str) -> Iterator[list[dict]]:
-    try:
-        from distributed import Client
+def _failed(task: Task, error: BaseException) -> TaskFailed:
+    if isinstance(error, BrokenProcessPool):
+        return TaskFailed(
+            "a worker process died (killed by the system, out of memory?); the finished "
+            "tasks are stored, rerun to resume"
+        )
+    return TaskFailed(
+        f"task (config {task.config}, instance {task.instance}) failed: "
+        f"{type(error).__name__}: {error}"
+    )
+
+
+class _Serial:
+    """Tasks run one after the other in this process."""
+
+    def __init__(self, todo: Sequence[Task]) -> None:
+        self.todo = todo
+
+    def start(self) -> None:
+        _warm_up()
+
+    def results(self) -> Iterator[list[dict]]:
+        for task in self.todo:
+            try:
+                records = run_task(task)
+            except Exception as error:
+                raise _failed(task, error) from error
+            yield records
+
+    def arrived(self) -> list[list[dict]]:
+        return []
+
+    def stop(self) -> None:
+        pass
+
+
+class _Local:
+    """Tasks run by a pool of local worker processes."""
+
+    def __init__(self, todo: Sequence[Task], workers: int, signals: _Signals) -> None:
+        self.todo, self.workers, self.signals = todo, workers, signals
+        self.pool: ProcessPoolExecutor | None = None
+        self.futures: dict[Future, Task] = {}
+        self.taken: set[Future] = set()
+
+    def start(self) -> None:
+        _warm_up()  # fills numba's on-disk cache once, before any worker loads it
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("fork" if "fork" in methods else None)
+        self.pool = ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=context, initializer=_worker_init
+        )
+        tasks = list(self.todo)
+        with self.signals.forking():  # the workers are forked now (fork context)
+            self.futures[self.pool.submit(run_task, tasks[0])] = tasks[0]
+        for task in tasks[1:]:
+            self.futures[self.pool.submit(run_task, task)] = task
+
+    def results(self) -> Iterator[list[dict]]:
+        for future in as_completed(self.futures):
+            self.taken.add(future)
+            try:
+                records = future.result()
+            except Exception as error:
+                raise _failed(self.futures[future], error) from error
+            yield records
+
+    def arrived(self) -> list[list[dict]]:
+        out = []
+        for future in self.futures:
+            if future in self.taken or not future.done() or future.cancelled():
+                continue
+            self.taken.add(future)
+            if future.exception() is None:
+                out.append(future.result())
+        return out
+
+    def stop(self) -> None:
+        """Cancel what is pending and end the workers, within about STOP_SECONDS."""
+        if self.pool is None:
+            return
+        pool, self.pool = self.pool, None
+        processes = list(getattr(pool, "_processes", {}).values())  # no public accessor in 3.11
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(STOP_SECONDS)
+            if process.is_alive():
+                process.kill()
+                process.join(STOP_SECONDS)
+        pool.shutdown(wait=True)
+
+
+class _Dask:
+    """Tasks run on a Dask distributed cluster."""
+
+    def __init__(self, todo: Sequence[Task], scheduler: str) -> None:
+        self.todo, self.scheduler = todo, scheduler
+        self.client = None
+        self.futures: dict = {}
+        self.taken: set = set()
+
+    def start(self) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ValueError(
+                "scheduler: dask[distributed] is not installed (pip install 'mabsense[dask]')"
+            ) from None
+        _warm_up()
+        self.client = Client(self.scheduler)
+        self.client.run(_warm_up)
+        futures = self.client.map(run_task, list(self.todo), pure=False)
+        self.futures = dict(zip(futures, self.todo, strict=True))
+
+    def results(self) -> Iterator[list[dict]]:
         from distributed import as_completed as dask_completed
-    except ImportError:
-        raise ValueError(
-            "scheduler: dask[distributed] is not installed (pip install 'mabsense[dask]')"
-        ) from None
-    with Client(scheduler) as client:
-        client.run(_warm_up)
-        futures = client.map(run_task, list(todo), pure=False)
-        for future in dask_completed(futures):
-            yield future.result()
+
+        for future in dask_completed(list(self.futures)):
+            self.taken.add(future)
+            try:
+                records = future.result()
+            except Exception as error:
+                raise _failed(self.futures[future], error) from error
+            yield records
+
+    def arrived(self) -> list[list[dict]]:
+        out = []
+        for future in self.futures:
+            if future not in self.taken and future.status == "finished":
+                self.taken.add(future)
+                out.append(future.result())
+        return out
+
+    def stop(self) -> None:
+        if self.client is None:
+            return
+        client, self.client = self.client, None
+        with contextlib.suppress(Exception):
+            client.cancel(list(self.futures))
+        with contextlib.suppress(Exception):
+            client.close(timeout=STOP_SECONDS)
+
+
+def _executor(
+    todo: Sequence[Task], workers: int, scheduler: str | None, signals: _Signals
+) -> _Serial | _Local | _Dask:
+    if scheduler is not None:
+        return _Dask(todo, scheduler)
+    if workers > 1:
+        return _Local(todo, workers, signals)
+    return _Serial(todo)

@@ -4,6 +4,10 @@
 prior with a fast planner.  ``seconds`` is the search alone; ``warmup_seconds``
 is what this process spent beforehand compiling the planner's numba kernels or
 loading them from the cache (only the chosen planner's kernels are loaded).
+
+Before any allocation or search the command checks, in closed form, the search's
+depth, tree and memory (``fast.search.limits.check_search``) and that ``--tree``
+can be written.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import json
 import sys
 from typing import TYPE_CHECKING
 
-from mabsense.options import UsageError, positive_int
+from mabsense.options import UsageError, byte_size, positive_int, seed, writable_file
 
 if TYPE_CHECKING:
     from mabsense.fast.model.problem import FactoredProblem
@@ -45,11 +49,12 @@ def _planner_settings(args: argparse.Namespace) -> Planner:
         raise UsageError(str(error)) from None
 
 
-def fast_tree_size(problem: FactoredProblem, horizon: int) -> int:
-    """Belief nodes of the full belief tree (an upper bound: 2 observations per action)."""
+def fast_tree_size(problem: FactoredProblem, horizon: int, cap: int | None = None) -> int:
+    """Belief nodes of the full belief tree (an upper bound: 2 observations per action),
+    saturating at ``cap`` + 1 when given (reference/limits.py)."""
     from mabsense.reference.limits import belief_tree_size
 
-    return belief_tree_size(problem.x0, problem.action_set, 2, horizon)
+    return belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -57,18 +62,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     import numpy as np
 
     from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.fast.search.limits import check_search
     from mabsense.fast.search.planners import plan, warm_up
     from mabsense.fast.search.tree import write_graphml
 
-    problem = FactoredProblem.from_file(args.problem)
     settings = _planner_settings(args)
-    if args.planner == "exhaustive":
-        size = fast_tree_size(problem, args.horizon)
-        if size > args.max_nodes:
-            raise UsageError(
-                f"about {size:.3g} belief nodes for exhaustive search at horizon {args.horizon} "
-                f"(limit {args.max_nodes:.3g}; raise it with --max-nodes, or use rtbss/pomcp)"
-            )
+    problem = FactoredProblem.from_file(args.problem)
+    check_search(
+        problem,
+        settings,
+        args.horizon,
+        max_nodes=args.max_nodes,
+        max_memory=args.max_memory,
+        tree=args.tree is not None,
+    )
+    if args.tree is not None:
+        writable_file(args.tree, "--tree")
     warmup_seconds = warm_up(settings)
     decision = plan(
         settings,
@@ -122,13 +131,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"RTBSS upper bound (default {DEFAULT_BOUND}, valid; pu/pk are the paper's)",
     )
     p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
-    p.add_argument("--seed", type=int, default=0, help="POMCP seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="POMCP seed (default 0)")
     p.add_argument("--tree", metavar="OUT.graphml", help="write the search tree as GraphML")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
         "--max-nodes",
         type=positive_int,
         default=10**9,
-        help="refuse exhaustive searches whose belief tree exceeds this (default 1e9)",
+        help="refuse exhaustive searches and RTBSS (its worst case) whose full belief tree "
+        "exceeds this (default 1e9)",
+    )
+    p.add_argument(
+        "--max-memory",
+        type=byte_size,
+        metavar="SIZE",
+        help="refuse searches estimated above this memory, e.g. 4G (default: the smaller of 2G "
+        "and the available memory)",
     )
     p.set_defaults(run=cmd_plan)

@@ -1,0 +1,196 @@
+"""Size limits of a fast search, in closed form, checked before anything is allocated.
+
+The same name as ``mabsense.reference.limits`` (whose tree count and memory
+helpers this module uses).  Every estimate is a formula in M (cells), D (the
+largest |A(x)|), T (horizon) and the planner's settings; nothing here allocates,
+searches or recurses, so ``--horizon 1000000000`` is refused in microseconds.
+
+Assumptions (the arrays a search allocates, in bytes; fast/model/problem.py,
+fast/model/information.py, fast/search/*.py):
+
+* the search model of one horizon: the reach masks and sorted lists of
+  ``_reach_table``, (M + 1)(T + 1) M (1 + 8) + 8 (M + 1)(T + 1), and the rest-chain
+  powers 16 M (T + 1);
+* the lazy belief: five M x T arrays and the order table, 48 M (T + 1), and its
+  stacks, 80 (T + 1);
+* RTBSS: the Whittle state, always allocated (its two-step scratch serves every
+  bound): the distance table 8 M^2 and 64 M (T + 1); with ``whittle``/``whittle-k``
+  also the arm trees, M (3^T - 1) / 2 + 1 nodes of 113 bytes (at most
+  MAX_TREE_NODES, fast/search/whittle.py) and the caches, 2048 (M T + (M + 1)(T + 1)
+  + T (T + 1));
+* POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D), and one batch of
+  uniforms, min(n, BATCH) x 2T x 8;
+* ``--tree``: the recorded nodes (at most twice the belief nodes of the full tree
+  for exhaustive search and RTBSS, whose worst case it is; (n + 1)(D + 1) for POMCP)
+  at TREE_NODE_BYTES each, the networkx graph and its GraphML text included.
+
+Exhaustive search and RTBSS recurse once per depth in numba (fast/search/exhaustive.py,
+rtbss.py); with the 8 MiB stack of a Linux main thread a path-shaped tree crashed
+the process at depth 3e4 (exhaustive) and 2e4 (RTBSS), so MAX_DEPTH = 1000 keeps a
+margin of 20 (measured with a one-cell problem whose observations are certain).
+RTBSS can search the whole tree in the worst case, so it is refused, like
+exhaustive search, when the full tree exceeds ``max_nodes``.  Checked by
+tests/test_faults_limits.py.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from mabsense.reference.limits import (
+    LimitError,
+    belief_tree_size,
+    describe_tree,
+    format_bytes,
+    format_count,
+    memory_limit,
+)
+
+if TYPE_CHECKING:
+    from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.fast.search.planners import Planner
+
+__all__ = ["MAX_DEPTH", "TREE_NODE_BYTES", "SearchMemory", "check_search", "search_memory"]
+
+#: Deepest recursion of exhaustive search and RTBSS (module docstring).
+MAX_DEPTH = 1000
+#: Bytes per node of a ``--tree`` export (trace, networkx graph, GraphML text).
+TREE_NODE_BYTES = 3000
+#: fast/search/pomcp.py: simulations per numba call.
+POMCP_BATCH = 4096
+#: fast/search/whittle.py: bytes per arm-tree node, and the node limit.
+WHITTLE_NODE_BYTES = 113
+WHITTLE_CACHE_SLOTS = 64
+#: The field a memory refusal names: the input that sets the largest part.
+PART_FIELDS = {
+    "reach tables": "grid",
+    "belief": "horizon",
+    "Whittle state": "grid",
+    "Whittle arm trees": "horizon",
+    "POMCP tree": "sims",
+    "random numbers": "horizon",
+    "--tree": "tree",
+}
+
+
+@dataclass(frozen=True)
+class SearchMemory:
+    """Estimated bytes of one decision, by part (module docstring), and their total."""
+
+    parts: dict[str, int]
+
+    @property
+    def total(self) -> int:
+        """The sum of the parts."""
+        return sum(self.parts.values())
+
+    def largest(self) -> str:
+        """The largest part, for a message."""
+        name = max(self.parts, key=self.parts.__getitem__)
+        return f"{name} {format_bytes(self.parts[name])}"
+
+
+def _whittle_nodes_log10(m: int, horizon: int) -> float:
+    """log10 of M (3^T - 1) / 2 + 1 without forming 3^T."""
+    return math.log10(m / 2) + horizon * math.log10(3)
+
+
+def search_memory(
+    problem: FactoredProblem,
+    settings: Planner,
+    horizon: int,
+    *,
+    tree: bool = False,
+    tree_nodes: int = 0,
+) -> SearchMemory:
+    """The estimated bytes of ``plan(settings, problem, ..., horizon)`` by part.
+
+    ``tree_nodes``: belief nodes of the full tree (for ``--tree`` with exhaustive
+    search or RTBSS).  Arithmetic on Python ints or floats only (no allocation).
+    """
+    from mabsense.fast.search.planners import POMCP, RTBSS
+
+    m, width, n = problem.cells, problem.actions.shape[1], horizon + 1
+    parts = {
+        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n,
+        "belief": 48 * m * n + 80 * n,
+    }
+    if isinstance(settings, RTBSS):
+        parts["Whittle state"] = 8 * m * m + 64 * m * n
+        if settings.bound in ("whittle", "whittle-k"):
+            if _whittle_nodes_log10(m, horizon) > 15:
+                parts["Whittle arm trees"] = 10**18  # far above any machine; refused
+            else:
+                nodes = m * (3**horizon - 1) // 2 + 1
+                caches = 32 * WHITTLE_CACHE_SLOTS * (m * horizon + (m + 1) * n + horizon * n)
+                parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * nodes + caches
+    if isinstance(settings, POMCP):
+        sims = settings.simulations
+        parts["POMCP tree"] = (sims + 1) * (48 + 48 * width)
+        parts["random numbers"] = min(sims, POMCP_BATCH) * 2 * horizon * 8
+        if tree:
+            parts["--tree"] = (sims + 1) * (width + 1) * TREE_NODE_BYTES
+    elif tree:
+        parts["--tree"] = 2 * tree_nodes * TREE_NODE_BYTES
+    return SearchMemory(parts)
+
+
+def check_search(
+    problem: FactoredProblem,
+    settings: Planner,
+    horizon: int,
+    *,
+    max_nodes: int,
+    max_memory: int | None = None,
+    tree: bool = False,
+) -> int | None:
+    """Refuse, before any allocation, a search too large for this machine or the limits.
+
+    Checks: the depth of the recursive searches (MAX_DEPTH), the full tree of
+    exhaustive search and RTBSS (``max_nodes``; RTBSS's worst case), the Whittle
+    arm trees (MAX_TREE_NODES), and the memory of :func:`search_memory` against
+    ``max_memory`` (default: ``reference.limits.memory_limit``).  Raises
+    :class:`~mabsense.reference.limits.LimitError`; returns the full tree's node
+    count (saturated above ``max_nodes``) for exhaustive search and RTBSS, else None.
+    """
+    from mabsense.fast.search.planners import POMCP, RTBSS
+    from mabsense.fast.search.whittle import MAX_TREE_NODES
+
+    nodes = None
+    if not isinstance(settings, POMCP):
+        name = "RTBSS" if isinstance(settings, RTBSS) else "exhaustive search"
+        if horizon > MAX_DEPTH:
+            raise LimitError(
+                "horizon",
+                f"{name} recurses once per step and is limited to T <= {MAX_DEPTH} (the "
+                f"stack of the process), got T={format_count(horizon)}; use --planner pomcp",
+            )
+        nodes = belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap=max_nodes)
+        if nodes > max_nodes:
+            estimate = describe_tree(problem.x0, problem.action_set, 2, horizon, nodes, max_nodes)
+            worst = " in the worst case" if isinstance(settings, RTBSS) else ""
+            raise LimitError(
+                "horizon",
+                f"{estimate} belief nodes for {name}{worst} at T={horizon} (limit "
+                f"{format_count(max_nodes)}; raise it with --max-nodes, or use pomcp)",
+            )
+    if isinstance(settings, RTBSS) and settings.bound in ("whittle", "whittle-k"):
+        log_nodes = _whittle_nodes_log10(problem.cells, horizon)
+        if log_nodes > math.log10(MAX_TREE_NODES):
+            raise LimitError(
+                "horizon",
+                f"the Lagrangian bound's arm trees of {problem.cells} cells at T={horizon} "
+                f"have about 10^{log_nodes:.3g} nodes (at most {MAX_TREE_NODES}, growing as "
+                "3^T per cell); use --bound pu, pk or none",
+            )
+    memory = search_memory(problem, settings, horizon, tree=tree, tree_nodes=nodes or 0)
+    limit, stated = memory_limit(max_memory)
+    if memory.total > limit:
+        raise LimitError(
+            PART_FIELDS[max(memory.parts, key=memory.parts.__getitem__)],
+            f"about {format_bytes(memory.total)} for {problem.cells} cells at T={horizon} "
+            f"(largest: {memory.largest()}); {stated}",
+        )
+    return nodes
