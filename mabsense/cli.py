@@ -22,6 +22,7 @@ maps errors to exit codes, each as one line on stderr of at most 299 characters
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -62,8 +63,22 @@ def _say(prog: str, message: object) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit code (module docstring)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Run the command line; returns the exit code (module docstring).
+
+    After an interrupt, Ctrl-C stays ignored: run as the program (``argv`` None) until
+    the process has exited, so that a second Ctrl-C cannot cut the clean-up or the
+    interpreter's shutdown short (it would end the process by SIGINT instead of exit
+    code 130); called with ``argv`` (in-process), the previous handler is restored.
+    """
+    previous = signal.getsignal(signal.SIGINT)
+    code = _main(list(sys.argv[1:] if argv is None else argv))
+    if code == EXIT_INTERRUPTED:
+        restore = signal.SIG_IGN if argv is None else previous
+        signal.signal(signal.SIGINT, restore if restore is not None else signal.SIG_DFL)
+    return code
+
+
+def _main(argv: list[str]) -> int:
     try:
         args = _parser().parse_args(argv)
     except UsageError as error:
@@ -80,6 +95,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say(prog, error)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader (e.g. `head`) went away; not an error of ours

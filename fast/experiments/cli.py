@@ -155,7 +155,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         )
         try:
             run_tasks(
-                todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
+                todo,
+                store,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                progress=not args.quiet,
+                restore_signals=False,  # mabsense.cli.main restores them in-process
             )
         except Interrupted as stop:
             stored = total - len(todo) + stop.stored

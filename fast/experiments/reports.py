@@ -26,6 +26,7 @@ tests/test_faults_reports.py.
 
 from __future__ import annotations
 
+import os
 import statistics
 from collections import defaultdict
 from collections.abc import Callable, Iterable
@@ -104,6 +105,20 @@ def coverage(records: Iterable[dict], plan: Plan) -> Coverage:
         total=plan.beliefs * len(plan.configs),
         by_config=by_config,
     )
+
+
+def _write_text(path: Path, text: str) -> None:
+    """Write a report whole or not at all (a temporary file renamed into place)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _save_figure(fig: plt.Figure, path: Path) -> None:
+    """Save a figure whole or not at all."""
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=120)
+    os.replace(tmp, path)
 
 
 def _mark(text: str, n: int, planned: int | None) -> str:
@@ -341,7 +356,7 @@ def scatter_fig1(records: list[dict], path: Path, partial: str = "") -> None:
     if ax.get_legend_handles_labels()[0]:
         ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _save_figure(fig, path)
     plt.close(fig)
 
 
@@ -365,7 +380,7 @@ def runtime_fig2(records: list[dict], path: Path, planners: list[str], partial: 
     )
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _save_figure(fig, path)
     plt.close(fig)
 
 
@@ -409,7 +424,13 @@ def _planner_order(name: str) -> tuple:
 # -- the two reports --------------------------------------------------------------------
 
 
-def _header(title: str, meta: dict, stored: tuple[int, int] | None = None) -> list[str]:
+def _header(
+    title: str,
+    meta: dict,
+    stored: tuple[int, int] | None = None,
+    cover: Coverage | None = None,
+    partial_note: bool = True,
+) -> list[str]:
     lines = [
         f"# {title}",
         "",
@@ -421,8 +442,9 @@ def _header(title: str, meta: dict, stored: tuple[int, int] | None = None) -> li
     ]
     if stored is not None:
         done, total = stored
-        lines += [f"Coverage: {done} of {total} tasks stored.", ""]
-        if done < total:
+        whole = "" if cover is None else f" ({cover.stored} of {cover.total} tasks of the plan)"
+        lines += [f"Coverage: {done} of {total} tasks of this case stored{whole}.", ""]
+        if done < total and partial_note:
             lines += [
                 "**Partial results:** the run stopped before its plan was done. A figure "
                 "followed by (n of N) is computed from n of the N records planned for it.",
@@ -438,12 +460,12 @@ def _partial(rs: list[dict], planned: int | None, groups: int) -> str:
     return f" ({len(rs)} of {planned * groups} records)"
 
 
-def _empty(title: str, meta: dict, stored: tuple[int, int], case: str) -> str:
+def _empty(title: str, meta: dict, stored: tuple[int, int], case: str, cover: Coverage) -> str:
     """The report of a case of the plan without any stored record."""
-    lines = _header(title, meta, stored)
+    lines = _header(title, meta, stored, cover, partial_note=False)
     lines += [
-        f"No records of {case} are stored yet (0 of {stored[1]} tasks): nothing is reported. "
-        f"Run `{meta.get('command', 'mabsense reproduce')}` again to compute them.",
+        f"No records of {case} are stored yet (0 of {stored[1]} tasks): there is nothing to "
+        "report. Rerun the command above to compute them (it resumes where the run stopped).",
         "",
     ]
     return "\n".join(lines)
@@ -455,7 +477,7 @@ def case1(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     title = "Case 1: Properties 1-3 satisfied (r_i stationary)"
     stored = None if cover is None else cover.tasks(["1"])
     if not rs and stored is not None:
-        return _empty(title, meta, stored, "Case 1")
+        return _empty(title, meta, stored, "Case 1", cover)
     planned = None if cover is None else cover.beliefs
     hs = len(cover.horizons) if cover is not None else 1
     bounds = sorted(
@@ -471,7 +493,7 @@ def case1(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     pairs = [r for r in rs if r["planner"] == "rtbss-pu" and r["horizon"] >= 3]
     wanted = len([t for t in (cover.horizons if cover else ()) if t >= 3])
     scatter_fig1(rs, figure, _partial(pairs, planned, wanted))
-    lines = _header(title, meta, stored)
+    lines = _header(title, meta, stored, cover)
     lines += table_i(rs, planned)
     lines += [
         "## Fig. 1: RTBSS nodes with the P_u and the P_k bound",
@@ -552,7 +574,7 @@ def case2(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     configs = [c for c in (cover.configs if cover else ()) if c.startswith("2-")]
     stored = None if cover is None else cover.tasks(configs)
     if not rs and stored is not None:
-        return _empty(title, meta, stored, "Case 2")
+        return _empty(title, meta, stored, "Case 2", cover)
     planned = None if cover is None else cover.beliefs
     n_h = len(cover.horizons) if cover is not None else 1
     bounds = sorted(
@@ -564,7 +586,7 @@ def case2(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     medium = [r for r in rs if r["config"] == "2-medium"]
     fig_planners = ["exhaustive"] + [f"rtbss-{b}" for b in bounds]
     runtime_fig2(medium, figure, fig_planners, _partial(medium, planned, n_h * len(fig_planners)))
-    lines = _header(title, meta, stored)
+    lines = _header(title, meta, stored, cover)
     lines += ["## Table IV: RTBSS agreement with the optimal action", ""]
     hs = _horizons(rs, 2)
     by = _group(rs, "config", "planner", "horizon")
@@ -632,6 +654,6 @@ def write_reports(
     for case, make in (("1", case1), ("2", case2)):
         if cases[case]:
             path = folder / f"case{case}.md"
-            path.write_text(make(records, meta, folder, cover), encoding="utf-8")
+            _write_text(path, make(records, meta, folder, cover))
             written.append(path)
     return written

@@ -220,7 +220,8 @@ class _Signals:
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self) -> None:
+    def __init__(self, restore: bool = True) -> None:
+        self.restore = restore
         self.count = 0
         self.deferring = False
         self.pending = False
@@ -243,7 +244,8 @@ class _Signals:
 
     def __exit__(self, *exc: object) -> None:
         for sig, previous in self._previous.items():
-            signal.signal(sig, previous)
+            keep = sig == signal.SIGINT and self.count and not self.restore
+            signal.signal(sig, signal.SIG_IGN if keep else previous)
 
     @contextlib.contextmanager
     def deferred(self) -> Iterator[None]:
@@ -282,6 +284,7 @@ def run_tasks(
     workers: int = 1,
     scheduler: str | None = None,
     progress: bool = True,
+    restore_signals: bool = True,
 ) -> None:
     """Run tasks and store their records as they finish.
 
@@ -289,12 +292,15 @@ def run_tasks(
     Dask distributed cluster instead.  Progress with ETA goes to stderr.
     Raises :class:`Interrupted` after Ctrl-C or SIGTERM and :class:`TaskFailed`
     when a task fails; either way every finished task is stored first and the
-    workers are stopped (module docstring).
+    workers are stopped (module docstring).  The SIGINT and SIGTERM handlers are
+    restored on return, except with ``restore_signals=False`` after an interrupt:
+    then SIGINT stays ignored, so that a program that is about to exit cannot be cut
+    short by a second Ctrl-C (``mabsense reproduce``; its caller restores it).
     """
     if not todo:
         return
     stored = 0
-    with _Signals() as signals:
+    with _Signals(restore_signals) as signals:
         executor = _executor(todo, workers, scheduler, signals)
         bar = None
         try:
@@ -303,7 +309,7 @@ def run_tasks(
             for records in executor.results():
                 with signals.deferred():
                     store.add(records)
-                stored += 1
+                    stored += 1
                 bar.update()
         except KeyboardInterrupt:
             for records in executor.arrived():

@@ -345,14 +345,29 @@ class ResultStore:
         fmt = self._meta_value("format")
         if fmt is not None and fmt != FORMAT:
             raise self._damaged(f"has the format {str(fmt)[:60]}, not {FORMAT}")
-        self._items = "items" in tables or not readonly
+        self._items = "items" in tables
         if not readonly:
+            self.validate()  # before this writer changes anything
+            self._items = True
             self.db.execute(_SCHEMA[2])  # the items table of stores made before it
             if fmt is None:
                 self.db.execute(
                     "INSERT OR REPLACE INTO meta VALUES ('format', ?)", (json.dumps(FORMAT),)
                 )
             self.db.commit()
+
+    def validate(self) -> None:
+        """Decode every meta entry, the stored plan and every record; raise
+        :class:`StoreError` naming the first damaged one (a writer does this before
+        it writes, so a damaged store is never changed)."""
+        self.meta()
+        self.plan()
+        rows = self.db.execute("SELECT config, instance, horizon, planner, data FROM records")
+        for row in rows:
+            self._decode(row[:4], row[4])
+        if self._items:
+            for (kind,) in self.db.execute("SELECT DISTINCT kind FROM items"):
+                self.items(kind)
 
     def close(self) -> None:
         """Close the database and release the lock."""
@@ -418,6 +433,8 @@ class ResultStore:
         """
         key = "plan" if kind == DECISIONS else f"plan:{kind}"
         stored = self._meta_value(key)
+        if kind == DECISIONS and stored is not None:
+            validate_plan(stored, _show(self.path))
         held = self.count(kind)
         if kind == DECISIONS:
             self.check_seed(description.get("seed"))

@@ -9,8 +9,8 @@ Assumptions (the arrays a search allocates, in bytes; fast/model/problem.py,
 fast/model/information.py, fast/search/*.py):
 
 * the search model of one horizon: the reach masks and sorted lists of
-  ``_reach_table``, (M + 1)(T + 1) M (1 + 8) + 8 (M + 1)(T + 1), and the rest-chain
-  powers 16 M (T + 1);
+  ``_reach_table``, (M + 1)(T + 1) M (1 + 8) + 8 (M + 1)(T + 1), the rest-chain
+  powers 16 M (T + 1), and the action table, its counts and the chains, 8 M D + 24 M;
 * the lazy belief: five M x T arrays and the order table, 48 M (T + 1), and its
   stacks, 80 (T + 1);
 * RTBSS: the Whittle state, always allocated (its two-step scratch serves every
@@ -18,7 +18,7 @@ fast/model/information.py, fast/search/*.py):
   also the arm trees, M (3^T - 1) / 2 + 1 nodes of 113 bytes (at most
   MAX_TREE_NODES, fast/search/whittle.py) and the caches, 2048 (M T + (M + 1)(T + 1)
   + T (T + 1));
-* POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D), and one batch of
+* POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D) + 64, and one batch of
   uniforms, min(n, BATCH) x 2T x 8;
 * ``--tree``: the recorded nodes (at most twice the belief nodes of the full tree
   for exhaustive search and RTBSS, whose worst case it is; (n + 1)(D + 1) for POMCP)
@@ -114,7 +114,7 @@ def search_memory(
 
     m, width, n = problem.cells, problem.actions.shape[1], horizon + 1
     parts = {
-        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n,
+        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n + 8 * m * width + 24 * m,
         "belief": 48 * m * n + 80 * n,
     }
     if isinstance(settings, RTBSS):
@@ -128,7 +128,7 @@ def search_memory(
                 parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * nodes + caches
     if isinstance(settings, POMCP):
         sims = settings.simulations
-        parts["POMCP tree"] = (sims + 1) * (48 + 48 * width)
+        parts["POMCP tree"] = (sims + 1) * (48 + 48 * width) + 64
         parts["random numbers"] = min(sims, POMCP_BATCH) * 2 * horizon * 8
         if tree:
             parts["--tree"] = (sims + 1) * (width + 1) * TREE_NODE_BYTES
