@@ -40,12 +40,13 @@ therefore has at most
 decimal digits (:func:`exact_digits`; the noise terms ln q_minus etc. are smaller).
 This bounds digits, not time: sympy's factoring time depends on the second
 largest prime factor, which digits only bound.  The limit MAX_DIGITS = 40 is set
-from measurements with sympy 1.14 on this project's 2-core machine (a 40-digit
-product of two 20-digit primes took 3.6 s under load, a 44-digit one over 100 s;
-the issue's 7-decimal example at T = 3, D = 49, took 38 s) and must be
-re-measured once reference/exact.py stops factoring (`mabsense bench --fast
-faults`).  tests/test_faults_limits.py::test_digits_bound_holds checks the bound
-against every integer the reference factors on several instances.
+from ``mabsense bench --fast faults`` (sympy factoring a product of two 20-digit
+primes takes seconds, and the time grows steeply beyond; the issue's 7-decimal
+example has D = 34 at T = 2, answered in seconds, and D = 47 at T = 3, where it
+took 38 s before this limit) and must be re-measured once reference/exact.py
+stops factoring.  tests/test_faults_limits.py::test_digits_bound_holds checks the
+bound against every integer the reference factors on several instances (it is
+attained on some).
 
 Work and memory of the exact reference.  It builds the joint kernels p(y' | y, a)
 of every action, K_a = prod_i (s_i0 + s_i1) entries for action a, where s_iv is
@@ -58,10 +59,11 @@ belief node it propagates the joint belief through one kernel per action.  So
 integer operations (:func:`exact_work`, N the belief nodes), and the memory is
 KERNEL_BYTES per kernel entry plus, per belief node, NODE_BYTES and 2^M entries of
 ENTRY_BYTES + DIGIT_BYTES * D (:func:`exact_memory`).  The constants were fitted on
-`mabsense exact` runs (tests/test_faults_limits.py::test_exact_estimates_cover_a_run
-checks peak memory) and carry a margin; MAX_WORK = 1e8 lets the benchmark instances
-of reference/benchmark.py run (3.6e7 for 2x2 Case 2 at T = 4, 4 s) and refuses a
-3x3 Case 2 grid at T = 1 (5.4e8; it took minutes).  Both are compared with stated
+``mabsense exact`` runs (peak memory is checked by
+tests/test_faults_limits.py::test_exact_memory_estimate_covers_a_run) and carry a
+margin; MAX_WORK = 1e8 lets every instance of ``mabsense bench --exact`` run (the
+largest, 2x2 Case 2 at T = 4, is 3.6e7) and refuses a 3x3 Case 2 grid at T = 1
+(5.4e8; it took minutes and 1.5 GB before this limit).  Both are compared with stated
 limits (--max-work; --max-memory, else the smaller of DEFAULT_MEMORY and the
 machine's available memory, :func:`memory_limit`).
 """

@@ -130,7 +130,9 @@ def _number(value: object, field: str) -> Fraction:
         raise ProblemFileError(field, f"expected a number, got {_kind(value)}")
     if isinstance(value, str) and len(value) > MAX_NUMBER_CHARS:
         raise ProblemFileError(
-            field, f"a number of {len(value)} characters; at most {MAX_NUMBER_CHARS} are read"
+            field,
+            f"a number of {len(value)} characters; at most {MAX_NUMBER_CHARS} are read "
+            "(MAX_NUMBER_CHARS in reference/problem_file.py)",
         )
     try:
         return as_fraction(value, field)
@@ -203,7 +205,9 @@ def _graph(data: Mapping) -> tuple[tuple[tuple[int, ...], ...], tuple[int, int] 
             )
         if w * h > MAX_CELLS:
             raise ProblemFileError(
-                "grid", f"{shown(w * h)} cells; at most {MAX_CELLS} are accepted"
+                "grid",
+                f"{shown(w * h)} cells; at most {MAX_CELLS} are accepted "
+                "(MAX_CELLS in reference/problem_file.py)",
             )
         g = grid_graph(w, h)
         return tuple(tuple(sorted(g.neighbors(i))) for i in range(w * h)), (w, h)
@@ -218,7 +222,9 @@ def _graph(data: Mapping) -> tuple[tuple[tuple[int, ...], ...], tuple[int, int] 
     else:
         m = _integer(nodes, "graph.nodes")
     if not 1 <= m <= MAX_CELLS:
-        raise ProblemFileError("graph.nodes", f"expected 1..{MAX_CELLS} cells, got {shown(m)}")
+        raise ProblemFileError(
+            "graph.nodes", f"expected 1..{MAX_CELLS} cells (MAX_CELLS), got {shown(m)}"
+        )
     edges = graph["edges"]
     if not isinstance(edges, list):
         raise ProblemFileError("graph.edges", f"expected a list of [i, j], got {_kind(edges)}")
@@ -334,8 +340,8 @@ def load_with_notes(path: str | Path) -> tuple[Monitoring, dict]:
         if len(raw) > MAX_FILE_BYTES:
             raise ProblemFileError(
                 "file",
-                f"{shown(str(path))} has more than {MAX_FILE_BYTES} bytes (MAX_FILE_BYTES); "
-                f"a problem of {MAX_CELLS} cells needs far fewer",
+                f"{shown(str(path))} has more than {MAX_FILE_BYTES} bytes (MAX_FILE_BYTES in "
+                f"reference/problem_file.py); a problem of {MAX_CELLS} cells needs far fewer",
             )
         text = raw.decode("utf-8-sig")
     except OSError as error:

@@ -181,3 +181,20 @@ def test_interrupt_before_any_task_binds_nothing(
     store.claim(DECISIONS, describe(other))
     assert store.meta()["seed"] == 99
     store.close()
+
+
+def test_interrupt_on_a_dask_cluster(tmp_path: Path, uninterrupted: list[dict]) -> None:
+    """The same with --scheduler: the pending futures are cancelled, the client closed."""
+    distributed = pytest.importorskip("distributed")  # the optional extra; CI installs it
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        store = Tripwire(tmp_path / "results.sqlite", after=2, signals=2)
+        start = time.monotonic()
+        with pytest.raises(Interrupted) as info:
+            run_tasks(tasks(PLAN), store, scheduler=cluster.scheduler_address, progress=False)
+        assert time.monotonic() - start < STOP_BOUND
+    assert info.value.stored == len(tasks(PLAN)) - len(store.todo(PLAN)) >= 2
+    run_tasks(store.todo(PLAN), store, progress=False)
+    assert timeless(store.records(PLAN)) == uninterrupted
+    store.close()

@@ -361,3 +361,16 @@ def test_oversized_and_endless_files_are_refused(
         f.truncate(17 * 2**20)
     refused(capsys, "exact", str(big), "-T", "1", field="file", says="MAX_FILE_BYTES")
     refused(capsys, "exact", "/dev/zero", "-T", "1", field="file", says="MAX_FILE_BYTES")
+
+
+@pytest.mark.parametrize("planner", ["exhaustive", "rtbss", "pomcp"])
+def test_tree_exports_are_sized_before_they_are_built(
+    planner: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Exhaustive search and POMCP by their bound, RTBSS by a first search."""
+    out = tmp_path / "t.graphml"
+    argv = ["plan", str(EXAMPLE), "-T", "3", "--planner", planner, "--tree", str(out)]
+    refused(capsys, *argv, "--max-memory", "10K", field="tree", says="limit 10.0 KiB")
+    assert not out.exists()
+    assert cli(capsys, *argv)[0] == 0
+    assert out.stat().st_size > 0

@@ -27,6 +27,9 @@ them alike), with Python's garbage collector off during the timed loop (as
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
   at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
+* ``faults``: seconds for Ctrl-C to stop ``reproduce --workers 2`` (target 5 s), and
+  for ``exact`` to answer or refuse the issue's 7-decimal example (target 10 s)
+  (fast/experiments/faults.py, issue 10).
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tabulate import tabulate
 
+from mabsense.fast.experiments.faults import bench_faults
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
@@ -217,6 +221,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
+    "faults": lambda **_: bench_faults(),
 }
 KINDS = tuple(BENCHMARKS)
 

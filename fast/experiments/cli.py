@@ -224,13 +224,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         if unknown:
             raise UsageError(f"--fast: unknown kind {unknown[0][:40]!r}; expected any of {KINDS}")
     if args.beliefs is not None:
-        from mabsense.reference.limits import format_bytes, memory_limit
+        from mabsense.reference.limits import format_bytes, format_count, memory_limit
 
-        limit, stated = memory_limit(None)
-        if args.beliefs * 36 * 8 * 4 > limit:
+        limit, _ = memory_limit(None)
+        need = args.beliefs * 36 * 8 * 4  # a Belief of 36 float64s and its copies
+        if need > limit:
             raise UsageError(
-                f"--beliefs: {args.beliefs} random beliefs of 36 cells need about "
-                f"{format_bytes(args.beliefs * 36 * 8 * 4)}; {stated.split(' (')[0]}"
+                f"--beliefs: {format_count(args.beliefs)} random beliefs of 36 cells need "
+                f"about {format_bytes(need)}; the limit is {format_bytes(limit)} (the smaller "
+                "of 2 GiB and the available memory)"
             )
     if args.exact or not args.fast:
         from mabsense.reference import benchmark as exact_benchmark

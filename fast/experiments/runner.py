@@ -56,6 +56,8 @@ __all__ = ["AGREE_TOL", "Interrupted", "TaskFailed", "check_plan", "run_task", "
 AGREE_TOL = 1e-9
 #: Seconds a terminated worker gets before it is killed.
 STOP_SECONDS = 2.0
+#: Seconds to wait for a Dask scheduler before the run is refused.
+DASK_CONNECT_SECONDS = 5
 #: Bytes of one record held in memory (a dict of ~15 fields, with the report's share;
 #: measured about 1 KB) and on disk (its JSON text, key columns and index; about 450 B).
 RECORD_MEMORY = 1500
@@ -438,7 +440,12 @@ class _Dask:
                 "scheduler: dask[distributed] is not installed (pip install 'mabsense[dask]')"
             ) from None
         _warm_up()
-        self.client = Client(self.scheduler)
+        try:
+            self.client = Client(self.scheduler, timeout=DASK_CONNECT_SECONDS)
+        except (OSError, ValueError, TypeError) as error:
+            raise ValueError(
+                f"scheduler: cannot connect to {self.scheduler[:80]!r}: {str(error)[:120]}"
+            ) from None
         self.client.run(_warm_up)
         futures = self.client.map(run_task, list(self.todo), pure=False)
         self.futures = dict(zip(futures, self.todo, strict=True))

@@ -270,7 +270,11 @@ class ResultStore:
         if readonly:
             if not self.path.exists():
                 raise StoreError(f"results: no result store {_show(self.path)}")
-            self._connect(readonly=True)
+            try:
+                self._connect(readonly=True)
+            except BaseException:
+                self.close()
+                raise
             return
         try:
             folder.mkdir(parents=True, exist_ok=True)
@@ -304,7 +308,7 @@ class ResultStore:
         try:
             os.link(tmp, self.path)
         except FileExistsError:
-            pass  # made meanwhile by a reader-less writer; it is validated next
+            pass  # another process made it meanwhile; it is validated next
         finally:
             tmp.unlink(missing_ok=True)
 
@@ -335,6 +339,13 @@ class ResultStore:
                 for (name,) in self.db.execute("SELECT name FROM sqlite_master WHERE type='table'")
             }
         except sqlite3.DatabaseError as error:
+            journal = self.path.with_name(self.path.name + "-journal")
+            if readonly and journal.exists():
+                raise StoreError(
+                    f"results: {_show(self.path)} has the unfinished transaction of a run that "
+                    f"was killed ({journal.name}); run mabsense reproduce on it once (it rolls "
+                    "the transaction back), then report"
+                ) from None
             raise self._damaged(f"is damaged or truncated (SQLite: {error})") from None
         for name, columns in _TABLES.items():
             if tables.get(name) != columns:

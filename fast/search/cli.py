@@ -62,8 +62,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     import numpy as np
 
     from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.limits import check_search
-    from mabsense.fast.search.planners import plan, warm_up
+    from mabsense.fast.search.limits import check_search, check_tree
+    from mabsense.fast.search.planners import RTBSS, plan, warm_up
     from mabsense.fast.search.tree import write_graphml
 
     settings = _planner_settings(args)
@@ -79,6 +79,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.tree is not None:
         writable_file(args.tree, "--tree")
     warmup_seconds = warm_up(settings)
+    if args.tree is not None and isinstance(settings, RTBSS):  # sized by a first search
+        first = plan(settings, problem, None, args.horizon)
+        check_tree(
+            first.belief_nodes + first.action_nodes + first.stats["pruned_nodes"],
+            args.max_memory,
+        )
     decision = plan(
         settings,
         problem,

@@ -20,9 +20,10 @@ fast/model/information.py, fast/search/*.py):
   + T (T + 1));
 * POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D) + 64, and one batch of
   uniforms, min(n, BATCH) x 2T x 8;
-* ``--tree``: the recorded nodes (at most twice the belief nodes of the full tree
-  for exhaustive search and RTBSS, whose worst case it is; (n + 1)(D + 1) for POMCP)
-  at TREE_NODE_BYTES each, the networkx graph and its GraphML text included.
+* ``--tree``: the recorded nodes at TREE_NODE_BYTES each, the networkx graph and its
+  GraphML text included: at most twice the belief nodes of the full tree for
+  exhaustive search, (n + 1)(D + 1) for POMCP; RTBSS's tree is usually far smaller
+  than its worst case, so it is sized by a first search (:func:`check_tree`).
 
 Exhaustive search and RTBSS recurse once per depth in numba (fast/search/exhaustive.py,
 rtbss.py); with the 8 MiB stack of a Linux main thread a path-shaped tree crashed
@@ -52,7 +53,14 @@ if TYPE_CHECKING:
     from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.planners import Planner
 
-__all__ = ["MAX_DEPTH", "TREE_NODE_BYTES", "SearchMemory", "check_search", "search_memory"]
+__all__ = [
+    "MAX_DEPTH",
+    "TREE_NODE_BYTES",
+    "SearchMemory",
+    "check_search",
+    "check_tree",
+    "search_memory",
+]
 
 #: Deepest recursion of exhaustive search and RTBSS (module docstring).
 MAX_DEPTH = 1000
@@ -132,9 +140,22 @@ def search_memory(
         parts["random numbers"] = min(sims, POMCP_BATCH) * 2 * horizon * 8
         if tree:
             parts["--tree"] = (sims + 1) * (width + 1) * TREE_NODE_BYTES
-    elif tree:
+    elif tree and not isinstance(settings, RTBSS):
         parts["--tree"] = 2 * tree_nodes * TREE_NODE_BYTES
     return SearchMemory(parts)
+
+
+def check_tree(nodes: int, max_memory: int | None = None) -> None:
+    """Refuse a ``--tree`` export of ``nodes`` nodes above the memory limit (RTBSS: the
+    nodes counted by a first search, before the recording one)."""
+    need = nodes * TREE_NODE_BYTES
+    limit, stated = memory_limit(max_memory)
+    if need > limit:
+        raise LimitError(
+            "tree",
+            f"the tree has {format_count(nodes)} nodes, about {format_bytes(need)} as a graph "
+            f"and GraphML; {stated}",
+        )
 
 
 def check_search(
