@@ -40,11 +40,11 @@ therefore has at most
 decimal digits (:func:`exact_digits`; the noise terms ln q_minus etc. are smaller).
 This bounds digits, not time: sympy's factoring time depends on the second
 largest prime factor, which digits only bound.  The limit MAX_DIGITS = 40 is set
-from ``mabsense bench --fast faults`` (sympy factoring a product of two 20-digit
-primes takes seconds, and the time grows steeply beyond; the issue's 7-decimal
-example has D = 34 at T = 2, answered in seconds, and D = 47 at T = 3, where it
-took 38 s before this limit) and must be re-measured once reference/exact.py
-stops factoring.  tests/test_faults_limits.py::test_digits_bound_holds checks the
+from ``mabsense bench --fast faults``: sympy factors a product of two 20-digit
+primes in about a second, and a product of two 22-digit primes is not done in
+30 s; the issue's 7-decimal example has D = 34 at T = 2 (answered in seconds) and
+D = 47 at T = 3 (38 s, by the issue, before this limit).  Re-measure once
+reference/exact.py stops factoring.  tests/test_faults_limits.py::test_digits_bound_holds checks the
 bound against every integer the reference factors on several instances (it is
 attained on some).
 

@@ -15,8 +15,8 @@ so the figures include the interpreter's start and exit as a user sees them):
 * refusals of reproduction 6 (``exact -T 1000000000``, ``plan --planner pomcp
   --sims 1e12``): seconds to the refusal.
 * ``sympy factors a D-digit semiprime``: seconds for ``sympy.factorint`` on the
-  product of two D/2-digit primes (one run, in this process), the cost behind the
-  digits limit MAX_DIGITS of reference/limits.py.
+  product of two D/2-digit primes (one run, stopped after FACTOR_TIMEOUT s), the
+  cost behind the digits limit MAX_DIGITS of reference/limits.py.
 """
 
 from __future__ import annotations
@@ -152,22 +152,41 @@ def bench_faults(repeats: int = 3) -> list[dict]:
     return rows
 
 
-def factoring_rows(digits: tuple[int, ...] = (30, 36, 40)) -> list[dict]:
-    """Seconds for sympy to factor the product of two D/2-digit primes, for each D."""
-    import sympy
+#: Seconds after which a factoring row stops and reports "> FACTOR_TIMEOUT".
+FACTOR_TIMEOUT = 30
+_FACTOR = """
+import sys, time, sympy
+d = int(sys.argv[1])
+p = sympy.nextprime(3 * 10 ** (d // 2 - 1) + 12345)
+q = sympy.nextprime(7 * 10 ** (d // 2 - 1) + 54321)
+start = time.perf_counter()
+sympy.factorint(p * q)
+print(time.perf_counter() - start)
+"""
 
+
+def factoring_rows(digits: tuple[int, ...] = (30, 36, 40, 44)) -> list[dict]:
+    """Seconds for sympy to factor the product of two D/2-digit primes, for each D (one
+    run each, in a subprocess stopped after FACTOR_TIMEOUT seconds)."""
     rows = []
     for d in digits:
-        p = sympy.nextprime(3 * 10 ** (d // 2 - 1) + 12345)
-        q = sympy.nextprime(7 * 10 ** (d // 2 - 1) + 54321)
-        start = time.perf_counter()
-        sympy.factorint(p * q)
+        try:
+            done = subprocess.run(
+                [sys.executable, "-c", _FACTOR, str(d)],
+                capture_output=True,
+                text=True,
+                timeout=FACTOR_TIMEOUT,
+                check=True,
+            )
+            seconds, outcome = float(done.stdout), "1 run"
+        except subprocess.TimeoutExpired:
+            seconds, outcome = float(FACTOR_TIMEOUT), f"not done in {FACTOR_TIMEOUT} s"
         rows.append(
             {
                 "measure": f"sympy factors a {d}-digit semiprime",
-                "median s": time.perf_counter() - start,
+                "median s": seconds,
                 "max s": None,
-                "outcome": "1 run",
+                "outcome": outcome,
                 "target s": None,
             }
         )
