@@ -221,6 +221,8 @@ def test_theory_and_bench_with_a_bad_value(
     command, bad = data.draw(st.sampled_from([("theory", bad_theory), ("bench", bad_bench)]))
     option = data.draw(st.sampled_from(sorted(bad)))
     argv = [command, option, data.draw(st.sampled_from(bad[option]))]
+    if command == "theory" and option != "--out":
+        argv += ["--out", paths["out"]]  # never the repository's reports/theory.md
     if command == "theory":
         unused = option == "--counterexamples"  # --no-store would make the bad value unused
         argv += (
