@@ -28,6 +28,9 @@ SIGKILL after STOP_SECONDS), so the run stops within seconds with any number of
 workers; the records of the finished tasks are kept, and a rerun computes the
 rest, each record depending on (seed, key) only, so the resumed store equals an
 uninterrupted one.  :class:`Interrupted` reports how many tasks were stored.
+With one worker the tasks run in this process, and a signal takes effect when the
+running numba kernel returns to Python (milliseconds at the paper's horizons, one
+search's time at larger ones).
 """
 
 from __future__ import annotations
