@@ -35,6 +35,9 @@ them alike), with Python's garbage collector off during the timed loop (as
 * ``factored``: the exact factored reference at 6x6, T = 3 and 4 (reference/factored/benchmark.py).
 * ``certify``: seconds per certified decision (``mabsense certify``) at T = 4 and 6
   beside the float search (fast/experiments/certify.py ``bench_certify``).
+* ``faults``: seconds for Ctrl-C to stop ``reproduce --workers 2`` (target 5 s), and
+  for ``exact`` to answer or refuse the issue's 7-decimal example (target 10 s)
+  (fast/experiments/faults.py, issue 10).
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ import numpy as np
 from tabulate import tabulate
 
 from mabsense.fast.experiments.certify import bench_certify
+from mabsense.fast.experiments.faults import bench_faults
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
@@ -276,6 +280,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "loop": lambda seed, **_: bench_loop(seed),
     "factored": lambda seed, **_: factored_benchmark.run(seed),
     "certify": lambda seed, beliefs, **_: bench_certify(seed, beliefs),
+    "faults": lambda **_: bench_faults(),
 }
 KINDS = tuple(BENCHMARKS)
 
