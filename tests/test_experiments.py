@@ -58,7 +58,8 @@ def test_same_records_with_two_local_workers(tmp_path: Path) -> None:
 
 
 def test_same_records_on_a_dask_cluster(tmp_path: Path) -> None:
-    distributed = pytest.importorskip("distributed")  # the optional extra; CI installs it
+    import distributed  # the dask extra, which the test command installs (no skip)
+
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:

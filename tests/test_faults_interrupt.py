@@ -185,7 +185,8 @@ def test_interrupt_before_any_task_binds_nothing(
 
 def test_interrupt_on_a_dask_cluster(tmp_path: Path, uninterrupted: list[dict]) -> None:
     """The same with --scheduler: the pending futures are cancelled, the client closed."""
-    distributed = pytest.importorskip("distributed")  # the optional extra; CI installs it
+    import distributed  # the dask extra, which the test command installs (no skip)
+
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:

@@ -51,9 +51,7 @@ def timeless(records: list[dict]) -> list[dict]:
 
 def stored(results: Path) -> list[tuple]:
     db = sqlite3.connect(results / "simulate.sqlite")
-    rows = db.execute(
-        "SELECT * FROM records ORDER BY config, instance, horizon, planner"
-    ).fetchall()
+    rows = db.execute("SELECT * FROM items WHERE kind = 'episodes' ORDER BY key").fetchall()
     db.close()
     return rows
 
@@ -111,7 +109,7 @@ def jobs() -> list[ep.EpisodeJob]:
 def run(tmp_path: Path, name: str, **options: object) -> list[dict]:
     store = ResultStore(tmp_path / name / "simulate.sqlite")
     ep.run_jobs(jobs(), store, progress=False, **options)
-    records = ep.select(store.records(), jobs())
+    records = ep.select(store, jobs())
     store.close()
     return records
 
@@ -120,7 +118,8 @@ def test_same_records_with_workers_and_on_a_dask_cluster(tmp_path: Path) -> None
     one = timeless(run(tmp_path, "one"))
     assert len(one) == 16
     assert one == timeless(run(tmp_path, "two", workers=2))
-    distributed = pytest.importorskip("distributed")  # the optional extra; CI installs it
+    import distributed  # the dask extra, which the test command installs (no skip)
+
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     ) as cluster:

@@ -561,6 +561,12 @@ class ResultStore:
         self.db.executemany("INSERT OR REPLACE INTO items VALUES (?, ?, ?)", rows)
         self.db.commit()
 
+    def keys(self, kind: str) -> set[str]:
+        """The keys of the stored records of ``kind`` (no record is decoded)."""
+        if not self._items:
+            return set()
+        return {k for (k,) in self.db.execute("SELECT key FROM items WHERE kind = ?", (kind,))}
+
     def items(self, kind: str) -> dict[str, dict]:
         """The stored records of ``kind``, by key (validated as JSON objects)."""
         out: dict[str, dict] = {}

@@ -159,7 +159,7 @@ def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, met
     ]
     store = ResultStore(Path(args.results) / "simulate.sqlite")
     try:
-        todo = [job for job in jobs if not ep.job_done(store, job)]
+        todo = ep.todo_jobs(store, jobs)
         print(
             f"{len(jobs) - len(todo)} of {len(jobs)} episodes already stored in {store.path}",
             file=sys.stderr,
@@ -171,14 +171,15 @@ def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, met
                 todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
             )
         except KeyboardInterrupt:
-            done = sum(ep.job_done(store, job) for job in jobs)
+            keys = store.keys(ep.KIND)
+            done = sum(ep.job_done(keys, job) for job in jobs)
             print(
                 f"interrupted: {done} of {len(jobs)} episodes are stored in {store.path}; "
                 "rerun the command to resume",
                 file=sys.stderr,
             )
             raise SystemExit(EXIT_INTERRUPTED) from None
-        records = ep.select(store.records(), jobs)
+        records = ep.select(store, jobs)
     finally:
         store.close()
     order = {task.planners[0]: i for i, task in enumerate(jobs[0].tasks())}

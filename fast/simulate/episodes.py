@@ -58,6 +58,8 @@ __all__ = [
     "run_jobs",
     "select",
     "settings_data",
+    "store_key",
+    "todo_jobs",
     "warm",
 ]
 
@@ -208,19 +210,35 @@ def run_episode(job: EpisodeJob) -> list[dict]:
     return out
 
 
-def job_done(store: ResultStore, job: EpisodeJob) -> bool:
-    """Whether every record of the job is stored."""
-    return all(store.done(task) for task in job.tasks())
+#: The kind of the episode records in a result store (``ResultStore.add_items``).
+KIND = "episodes"
 
 
-def select(records: list[dict], jobs: Sequence[EpisodeJob]) -> list[dict]:
+def store_key(config: str, instance: int, horizon: int, planner: str) -> str:
+    """The store key of one planner's episode: unique per (config, episode, T, planner)."""
+    return f"{config}|{instance}|{horizon}|{planner}"
+
+
+def _job_keys(job: EpisodeJob) -> list[str]:
+    return [store_key(t.config, t.instance, t.horizons[0], t.planners[0]) for t in job.tasks()]
+
+
+def job_done(store: ResultStore | set[str], job: EpisodeJob) -> bool:
+    """Whether every record of the job is stored (in ``store``, or a set of its keys)."""
+    keys = store if isinstance(store, set) else store.keys(KIND)
+    return all(k in keys for k in _job_keys(job))
+
+
+def todo_jobs(store: ResultStore, jobs: Sequence[EpisodeJob]) -> list[EpisodeJob]:
+    """The jobs whose records are not all stored, in order."""
+    keys = store.keys(KIND)
+    return [job for job in jobs if not job_done(keys, job)]
+
+
+def select(store: ResultStore, jobs: Sequence[EpisodeJob]) -> list[dict]:
     """The records of these jobs (a store may hold more), in store key order."""
-    wanted = {
-        (t.config, t.instance, t.horizons[0], t.planners[0]) for job in jobs for t in job.tasks()
-    }
-    return [
-        r for r in records if (r["config"], r["instance"], r["horizon"], r["planner"]) in wanted
-    ]
+    wanted = {k for job in jobs for k in _job_keys(job)}
+    return [r for k, r in sorted(store.items(KIND).items()) if k in wanted]
 
 
 def warm(planners: Sequence[tuple[object, int]]) -> None:
@@ -248,7 +266,13 @@ def run_jobs(
     bar = tqdm(total=len(todo), desc="episodes", unit="episode", disable=not progress)
     try:
         for records in _execute(todo, workers, scheduler):
-            store.add(records)
+            store.add_items(
+                KIND,
+                [
+                    (store_key(r["config"], r["instance"], r["horizon"], r["planner"]), r)
+                    for r in records
+                ],
+            )
             bar.update()
     finally:
         bar.close()

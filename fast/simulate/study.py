@@ -141,7 +141,7 @@ def run_study(
     jobs = study.jobs()
     store = ResultStore(Path(results) / STORE_NAME)
     try:
-        todo = [job for job in jobs if not ep.job_done(store, job)]
+        todo = ep.todo_jobs(store, jobs)
         print(
             f"closed loop: {len(jobs) - len(todo)} of {len(jobs)} episodes already stored "
             f"in {store.path}",
@@ -189,11 +189,11 @@ def write_study_report(results: str | Path, folder: str | Path) -> Path:
     """Write ``folder/closed_loop.md`` from the stored episodes of the last study run."""
     from mabsense.fast.experiments.store import ResultStore
 
-    store = ResultStore(Path(results) / STORE_NAME)
+    store = ResultStore(Path(results) / STORE_NAME, readonly=True)
     try:
         meta = store.meta()
         study = Study.from_description(meta["study"])
-        records = ep.select(store.records(), study.jobs())
+        records = ep.select(store, study.jobs())
     finally:
         store.close()
     order = {(planner_label(s), h): i for i, (s, h) in enumerate(study_planners())}
