@@ -54,6 +54,7 @@ def cmd_exact(args: argparse.Namespace) -> int:
         MAX_DIGITS_FACTORED,
         check_digits,
         check_exact,
+        check_exact_tree,
     )
     from mabsense.reference.problem_file import load
     from mabsense.reference.relaxations import bounds
@@ -74,6 +75,7 @@ def cmd_exact(args: argparse.Namespace) -> int:
     else:  # every monitoring problem is factored (reference/factored/command.py)
         from mabsense.reference.factored.command import factored_bounds
 
+        check_exact_tree(spec, args.horizon, args.max_nodes)
         check_digits(spec, args.horizon, args.max_digits or MAX_DIGITS_FACTORED, "factored")
         result = factored_bounds(spec, args.horizon, args.max_nodes)
         skipped = result.skipped

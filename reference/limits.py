@@ -91,6 +91,7 @@ __all__ = [
     "belief_tree_size",
     "check_digits",
     "check_exact",
+    "check_exact_tree",
     "exact_digits",
     "exact_memory",
     "exact_tree_size",
@@ -370,6 +371,24 @@ def exact_memory(spec: Monitoring, nodes: int, digits: int) -> int:
     return KERNEL_BYTES * sum(kernel_entries(spec)) + nodes * per_node
 
 
+def check_exact_tree(spec: Monitoring, horizon: int, max_nodes: int) -> int:
+    """Refuse an instance whose tree of V* (the full belief tree from x_0, counted without
+    recursion and saturating above ``max_nodes``) exceeds ``max_nodes``; returns its size.
+
+    The joint and the factored mode search the same tree for V* (the factored mode
+    memoises, so this bounds it).  Raises :class:`LimitError` naming --max-nodes.
+    """
+    size = monitoring_tree_size(spec, horizon, cap=max_nodes)
+    if size > max_nodes:
+        estimate = describe_tree(spec.x0, spec.actions, 2, horizon, size, max_nodes)
+        raise LimitError(
+            "horizon",
+            f"instance too large for the exact reference: {estimate} belief nodes at "
+            f"T={horizon} (limit {format_count(max_nodes)}; raise it with --max-nodes)",
+        )
+    return size
+
+
 def check_digits(spec: Monitoring, horizon: int, max_digits: int, mode: str) -> DigitsBound:
     """Refuse an instance whose exact integers may exceed ``max_digits`` digits (D(T)).
 
@@ -423,14 +442,7 @@ def check_exact(
             f"entries; the exact reference handles at most {MAX_KERNEL_ENTRIES} (use mabsense "
             "plan instead)",
         )
-    size = monitoring_tree_size(spec, horizon, cap=max_nodes)
-    if size > max_nodes:
-        estimate = describe_tree(spec.x0, spec.actions, 2, horizon, size, max_nodes)
-        raise LimitError(
-            "horizon",
-            f"instance too large for the exact reference: {estimate} belief nodes at "
-            f"T={horizon} (limit {format_count(max_nodes)}; raise it with --max-nodes)",
-        )
+    size = check_exact_tree(spec, horizon, max_nodes)
     bound = check_digits(spec, horizon, max_digits, "joint")
     work = exact_work(spec, size)
     if work > max_work:

@@ -133,14 +133,16 @@ def test_huge_horizons_are_counted_without_recursion() -> None:
 
 
 def factored_digits(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Digits of every integer whose logarithm the exact numbers take (each goes through
+    the coprime basis of reference/exact.py)."""
     seen: list[int] = []
-    original = exact._factor
+    original = exact.CoprimeBasis.decompose
 
-    def spy(n: int) -> tuple:
+    def spy(self: exact.CoprimeBasis, n: int) -> dict:
         seen.append(len(str(n)))
-        return original(n)
+        return original(self, n)
 
-    monkeypatch.setattr(exact, "_factor", spy)
+    monkeypatch.setattr(exact.CoprimeBasis, "decompose", spy)
     return seen
 
 
@@ -260,32 +262,43 @@ def test_a_large_grid_is_refused_by_memory(tmp_path: Path, capsys: pytest.Captur
     refused(capsys, *argv, "--max-memory", "1G", field="grid", says="limit 1.0 GiB")
 
 
-def test_exact_on_short_decimals_is_refused_at_once_with_the_reason(
+def test_exact_on_short_decimals_is_answered_or_refused_at_once_with_the_reason(
     decimals: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    """Reproduction 7: 38 s at T=3, minutes at T=4, a hang for a prior of 1e-9999."""
+    """Reproduction 7: 38 s at T=3, minutes at T=4, a hang for a prior of 1e-9999.
+
+    The factored mode takes no prime factors (a coprime basis) and answers T = 3 and
+    4 (its time is the ``faults`` benchmark's); the joint reference, which factors
+    with sympy, refuses them by the digits bound with the reason."""
     for horizon in ("3", "4"):
+        code, err = cli(capsys, "exact", str(decimals), "-T", horizon, "--json")
+        assert code == 0, err
         line = refused(
-            capsys, "exact", str(decimals), "-T", horizon, field="horizon", says="digits"
+            capsys, "exact", str(decimals), "-T", horizon, "--joint", field="horizon", says="digits"
         )
         assert "--max-digits" in line
     tiny = dict(DECIMALS, prior=["1e-9999", "1/2"])
     path = tmp_path / "tiny.json"
     path.write_text(json.dumps(tiny))
     refused(capsys, "exact", str(path), "-T", "1", field="horizon", says="10013 digits")
+    refused(capsys, "exact", str(path), "-T", "1", "--joint", field="horizon", says="10013 digits")
     assert load(path).prior[0] == Fraction(1, 10**9999)  # read exactly, refused by size
 
 
 def test_exact_work_and_joint_space_are_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    """A 3x3 Case 2 grid took minutes and 1.5 GB at T = 1; 4x4 has too many joint values."""
+    """A 3x3 Case 2 grid took minutes and 1.5 GB at T = 1 in the joint reference; 4x4 has
+    too many joint values for it (the factored mode answers both)."""
     dump(instance(3, 3, "same"), tmp_path / "g33.json")
-    refused(
-        capsys, "exact", str(tmp_path / "g33.json"), "-T", "1", field="horizon", says="--max-work"
-    )
+    g33 = ["exact", str(tmp_path / "g33.json"), "-T", "1"]
+    refused(capsys, *g33, "--joint", field="horizon", says="--max-work")
     dump(instance(4, 4, "stationary"), tmp_path / "g44.json")
-    refused(capsys, "exact", str(tmp_path / "g44.json"), "-T", "1", field="graph", says="12 cells")
+    g44 = ["exact", str(tmp_path / "g44.json"), "-T", "1"]
+    refused(capsys, *g44, "--joint", field="graph", says="12 cells")
+    for argv in (g33, g44):
+        code, err = cli(capsys, *argv, "--json")
+        assert code == 0, err
 
 
 def test_output_paths_are_checked_before_the_work(
