@@ -39,6 +39,8 @@ _EXPORTS = {
     "Exhaustive": "mabsense.fast.search.planners",
     "RTBSS": "mabsense.fast.search.planners",
     "POMCP": "mabsense.fast.search.planners",
+    "Anytime": "mabsense.fast.search.anytime",
+    "Index": "mabsense.fast.search.index",
     "warm_up": "mabsense.fast.search.planners",
     # exact values
     "solve": "mabsense.reference.value_iteration",

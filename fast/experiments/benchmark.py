@@ -27,6 +27,8 @@ them alike), with Python's garbage collector off during the timed loop (as
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
   at T = 3..6 next to the paper's Table I (fast/search/exhaustive.py docstring).
+* ``anytime``, ``certified``, ``index``: the anytime planner and the index policy
+  (fast/experiments/certified.py; ``certified`` runs 1 s per belief and configuration).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from tabulate import tabulate
 
+from mabsense.fast.experiments import certified
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
@@ -217,6 +220,10 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
+    # issue 13 (fast/experiments/certified.py): the anytime planner and the index policy
+    "anytime": lambda seed, beliefs, **_: certified.bench_anytime(seed, beliefs=beliefs),
+    "certified": lambda seed, beliefs, **_: certified.bench_certified(seed, beliefs=beliefs),
+    "index": lambda seed, beliefs, **_: certified.bench_index(seed, beliefs=beliefs),
 }
 KINDS = tuple(BENCHMARKS)
 

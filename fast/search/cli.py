@@ -4,13 +4,22 @@
 prior with a fast planner.  ``seconds`` is the search alone; ``warmup_seconds``
 is what this process spent beforehand compiling the planner's numba kernels or
 loading them from the cache (only the chosen planner's kernels are loaded).
+
+``anytime`` (fast/search/anytime.py) stops at ``--gap EPS`` (nats, default 0),
+``--relative-gap R`` (U - L <= R U), ``--time-limit S`` or ``--max-nodes N`` belief
+nodes, whichever comes first, and
+``index`` (fast/search/index.py) is the index policy; both add ``lower``, ``upper`` and
+``gap`` to the JSON output (``anytime`` also ``stopped``), and ``--trace FILE.png``
+plots the anytime search's L and U against time.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mabsense.options import UsageError, positive_int
@@ -21,25 +30,96 @@ if TYPE_CHECKING:
 
 __all__ = ["BOUNDS", "DEFAULT_BOUND", "PLANNERS", "fast_tree_size", "register"]
 
-PLANNERS = ("exhaustive", "rtbss", "pomcp")
+PLANNERS = ("exhaustive", "rtbss", "pomcp", "anytime", "index")
 BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k")
 #: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
 #: Lagrangian bound (the paper's greedy bounds can prune the optimal action).
 DEFAULT_BOUND = "whittle-k"
+#: The exhaustive search's size refusal when no --max-nodes is given.
+EXHAUSTIVE_MAX_NODES = 10**9
+#: Planners that take each option (an option given to another planner is refused).
+OPTION_PLANNERS = {
+    "bound": ("rtbss", "anytime", "index"),
+    "sims": ("pomcp",),
+    "policy": ("anytime",),
+    "lookahead": ("anytime", "index"),
+    "gap": ("anytime",),
+    "relative_gap": ("anytime",),
+    "time_limit": ("anytime",),
+    "max_nodes": ("exhaustive", "anytime"),
+    "trace": ("anytime",),
+}
+#: Formats of --trace (matplotlib writes them by the file's suffix).
+TRACE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _number(text: str, minimum: float, strict: bool) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value < minimum or (strict and value == minimum):
+        bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
+    return value
+
+
+def nonnegative_float(text: str) -> float:
+    """An argparse type: a finite number >= 0."""
+    return _number(text, 0.0, False)
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    return _number(text, 0.0, True)
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Every option given must apply to the planner (UsageError otherwise)."""
+    for name, planners in OPTION_PLANNERS.items():
+        if getattr(args, name) is not None and args.planner not in planners:
+            option = "--" + name.replace("_", "-")
+            raise UsageError(
+                f"{option} applies to --planner {'/'.join(planners)}, not {args.planner}"
+            )
+    if args.lookahead is not None and args.planner == "anytime" and args.policy != "index":
+        raise UsageError("--lookahead applies to the index policy (--policy index)")
+    if args.trace is not None:
+        path = Path(args.trace)
+        if path.suffix.lower() not in TRACE_SUFFIXES:
+            raise UsageError(
+                f"--trace: expected a file ending in {'/'.join(TRACE_SUFFIXES)}, got {args.trace!r}"
+            )
+        if not path.parent.is_dir():
+            raise UsageError(f"--trace: folder {str(path.parent)!r} does not exist")
 
 
 def _planner_settings(args: argparse.Namespace) -> Planner:
-    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive
+    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Exhaustive, Index
 
-    if args.bound is not None and args.planner != "rtbss":
-        raise UsageError(f"--bound applies to --planner rtbss, not {args.planner}")
-    if args.sims is not None and args.planner != "pomcp":
-        raise UsageError(f"--sims applies to --planner pomcp, not {args.planner}")
+    _check_options(args)
     if args.planner == "exhaustive":
         return Exhaustive()
+    given = {
+        name: getattr(args, name)
+        for name in (
+            "bound",
+            "policy",
+            "lookahead",
+            "gap",
+            "relative_gap",
+            "time_limit",
+            "max_nodes",
+        )
+        if getattr(args, name) is not None
+    }
     try:
         if args.planner == "rtbss":
             return RTBSS(bound=args.bound or DEFAULT_BOUND)
+        if args.planner == "anytime":
+            return Anytime(**given)
+        if args.planner == "index":
+            return Index(**given)
         return POMCP(simulations=args.sims or 1000)
     except ValueError as error:
         raise UsageError(str(error)) from None
@@ -58,16 +138,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.planners import plan, warm_up
-    from mabsense.fast.search.tree import write_graphml
 
     problem = FactoredProblem.from_file(args.problem)
     settings = _planner_settings(args)
     if args.planner == "exhaustive":
         size = fast_tree_size(problem, args.horizon)
-        if size > args.max_nodes:
+        limit = EXHAUSTIVE_MAX_NODES if args.max_nodes is None else args.max_nodes
+        if size > limit:
             raise UsageError(
                 f"about {size:.3g} belief nodes for exhaustive search at horizon {args.horizon} "
-                f"(limit {args.max_nodes:.3g}; raise it with --max-nodes, or use rtbss/pomcp)"
+                f"(limit {limit:.3g}; raise it with --max-nodes, or use rtbss/pomcp/anytime)"
             )
     warmup_seconds = warm_up(settings)
     decision = plan(
@@ -78,8 +158,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
         rng=np.random.default_rng(args.seed),
         tree=args.tree is not None,
     )
-    if args.tree is not None:
-        write_graphml(decision.tree, args.tree)
     out = {
         "action": decision.action,
         "value": decision.value,
@@ -91,6 +169,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "planner": args.planner,
         "settings": dict(vars(settings)),
     }
+    if args.planner in ("anytime", "index"):
+        out.update({k: decision.stats[k] for k in ("lower", "upper", "gap")})
+    if args.planner == "anytime":
+        out["stopped"] = decision.stats["stopped"]
+    _write_files(args, decision)
     if args.json:
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -105,9 +188,31 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"{decision.belief_nodes} belief nodes, {decision.action_nodes} action nodes, "
         f"{1000 * decision.seconds:.3f} ms search (+{warmup_seconds:.2f} s kernel warm-up)"
     )
+    if "gap" in out:
+        stopped = f", stopped by {out['stopped']}" if "stopped" in out else ""
+        print(
+            f"certified: L = {out['lower']:.10f} <= V* <= U = {out['upper']:.10f}, "
+            f"gap {out['gap']:.3g} nats{stopped}"
+        )
     if args.tree is not None:
         print(f"tree written to {args.tree}")
+    if args.trace is not None:
+        print(f"trace plotted to {args.trace}")
     return 0
+
+
+def _write_files(args: argparse.Namespace, decision: object) -> None:
+    """The --tree GraphML and the --trace plot of a decision."""
+    from mabsense.fast.search.tree import write_graphml
+
+    if args.tree is not None:
+        write_graphml(decision.tree, args.tree)
+    if args.trace is not None:
+        from mabsense.fast.search.anytime import plot_trace
+
+        plot_trace(
+            decision.stats["trace"], args.trace, f"{Path(args.problem).name}, T={args.horizon}"
+        )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -119,16 +224,36 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bound",
         choices=BOUNDS,
-        help=f"RTBSS upper bound (default {DEFAULT_BOUND}, valid; pu/pk are the paper's)",
+        help=f"upper bound of rtbss, anytime, index (default {DEFAULT_BOUND}, valid; pu/pk are "
+        "the paper's, refused by anytime and index)",
     )
     p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
+    p.add_argument(
+        "--policy", choices=("greedy", "index"), help="anytime: default policy of L (greedy)"
+    )
+    p.add_argument(
+        "--lookahead", type=positive_int, help="index policy: steps of each cell's index (4)"
+    )
+    p.add_argument(
+        "--gap", type=nonnegative_float, help="anytime: stop at U - L <= EPS nats (default 0)"
+    )
+    p.add_argument(
+        "--relative-gap",
+        type=nonnegative_float,
+        metavar="R",
+        help="anytime: stop at U - L <= R * U (0.01: 1%%)",
+    )
+    p.add_argument(
+        "--time-limit", type=positive_float, metavar="S", help="anytime: stop after S seconds"
+    )
+    p.add_argument("--trace", metavar="FILE.png", help="anytime: plot L and U against time")
     p.add_argument("--seed", type=int, default=0, help="POMCP seed (default 0)")
     p.add_argument("--tree", metavar="OUT.graphml", help="write the search tree as GraphML")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
         "--max-nodes",
         type=positive_int,
-        default=10**9,
-        help="refuse exhaustive searches whose belief tree exceeds this (default 1e9)",
+        help="exhaustive: refuse belief trees above N nodes (default 1e9); anytime: stop "
+        "before N belief nodes (default 500000)",
     )
     p.set_defaults(run=cmd_plan)

@@ -7,6 +7,8 @@
 * :class:`RTBSS` — branch and bound with V^{pi_G} and a relaxed greedy bound or a
   valid Lagrangian bound (fast/search/rtbss.py, fast/search/bounds.py, fast/search/whittle.py).
 * :class:`POMCP` — UCT over the belief MDP with the exact reward (fast/search/pomcp.py).
+* :class:`Anytime` — best-first search with L <= V* <= U and a gap (fast/search/anytime.py).
+* :class:`Index` — the Lagrangian index policy with a certified gap (fast/search/index.py).
 
 Counts follow the convention of fast/search/exhaustive.py (belief nodes and action
 nodes; the paper's Table I counts action nodes).  ``seconds`` is the wall time
@@ -27,7 +29,9 @@ import numpy as np
 from mabsense.fast.model.belief import Belief, check_belief, initial_belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import exhaustive, pomcp, rtbss
+from mabsense.fast.search.anytime import Anytime
 from mabsense.fast.search.bounds import bound_code, greedy_value, relaxed_greedy_value
+from mabsense.fast.search.index import Index
 from mabsense.fast.search.tree import record_graph
 from mabsense.fast.search.whittle import whittle_bound, whittle_curve, whittle_point
 from mabsense.reference.value_iteration import check_horizon
@@ -36,8 +40,10 @@ __all__ = [
     "PLANNER_TYPES",
     "POMCP",
     "RTBSS",
+    "Anytime",
     "Decision",
     "Exhaustive",
+    "Index",
     "Planner",
     "plan",
     "warm_up",
@@ -126,9 +132,9 @@ class POMCP:
         return _plan_pomcp(self, problem, belief, horizon, rng, tree)
 
 
-Planner = Exhaustive | RTBSS | POMCP
+Planner = Exhaustive | RTBSS | POMCP | Anytime | Index
 #: The settings classes :func:`plan` accepts; each has a ``_search`` method.
-PLANNER_TYPES: tuple[type, ...] = (Exhaustive, RTBSS, POMCP)
+PLANNER_TYPES: tuple[type, ...] = (Exhaustive, RTBSS, POMCP, Anytime, Index)
 
 
 @dataclass(frozen=True)
@@ -264,7 +270,16 @@ def _tiny_problem() -> FactoredProblem:
 
 def _every_planner() -> tuple[Planner, ...]:
     tree_search = tuple(RTBSS(b) for b in ("none", "pu", "pk", "whittle", "whittle-k"))
-    return (Exhaustive(), *tree_search, RTBSS("pk", "none"), POMCP(8), POMCP(8, rollout="greedy"))
+    return (
+        Exhaustive(),
+        *tree_search,
+        RTBSS("pk", "none"),
+        POMCP(8),
+        POMCP(8, rollout="greedy"),
+        Anytime(),
+        Anytime(policy="index"),
+        Index(),
+    )
 
 
 def warm_up(settings: Planner | None = None) -> float:

@@ -1,0 +1,681 @@
+"""Anytime planning with a certified gap: best-first search of the belief tree with L <= V* <= U.
+
+Assumptions: factored beliefs (fast/model/problem.py); U from a *valid* bound code of
+fast/search/bounds.py (``node_bounds``; the Lagrangian bounds of fast/search/whittle.py,
+default ``whittle-k``, and the occupancy bound once its code exists: a name of
+``index.VALID_BOUNDS``); L from the exact expected value of a default policy (greedy
+pi_G, or the index policy of fast/search/index.py) below the frontier.  The search is
+AEMS2 (Ross, Pineau, Paquet and Chaib-draa 2008) on the finite-horizon tree of eq. (3).
+
+The tree.  A *belief node* n (depth d, cell x, h = T - d decisions left) is the root or
+a child tau(b, a, z) with p(z | b, a) > 0.  When it is created it is *evaluated*: for
+every a in A(x) the bound code gives
+
+    U(n, a) = R(n, a) + gamma sum_z p(z | n, a) U_{h-1}(tau(n, a, z))   >= Q*(n, a)
+
+(``node_bounds``; U(n, a) = R(n, a) = Q*_1 at h = 1), and the default policy's exact value
+L_pi(n) = V^pi_h(n) (pi_G's greedy tree of fast/search/bounds.py, or
+``index.policy_value``).  A node at depth T is a leaf with U = L = 0.  An *expanded
+node* is an action node (n, a) whose children tau(n, a, z), one per z with p(z | n, a) >
+0, were created and evaluated; ``action_nodes`` counts them and ``belief_nodes`` counts
+the belief nodes created, root and depth-T leaves included (the convention of
+fast/search/exhaustive.py).  After an expansion the path to the root is backed up:
+
+    U(n, a) <- min(U(n, a), R(n, a) + gamma sum_z p(z) U(child_z))      (a expanded)
+    L(n, a)  = R(n, a) + gamma sum_z p(z) L(child_z)                      (a expanded)
+    U(n)    <- min(U(n), max_a U(n, a)),   L(n) <- max(L(n), L_pi(n), max_a L(n, a)).
+
+Where to expand (AEMS2).  A node is *closed* when h <= 1 (V*_1 = max_a R is known
+exactly: U(n) = max_a R(n, a) and L_pi = R(n, pi(n)); the two differ by at most the tie
+tolerance) or U(n) - L(n) <= TIE_TOLERANCE (1e-12 nats).  Its error is e(n) = 0 when
+closed; else, with a_U = argmax_a U(n, a) (lowest index on ties), e(n) = U(n) - L(n) if
+(n, a_U) is not expanded, and gamma max_z p(z | n, a_U) e(child_z) if it is.  So e(root)
+is the largest contribution gamma^d prod p(z) (U - L) of a frontier node reached by
+following a_U, and each iteration descends from the root along a_U and the child of
+largest p(z) e(child) to that frontier pair (n, a_U), expands it and backs up its path.
+
+Stopping rules, checked before every expansion, whichever comes first:
+
+1. ``gap``: U(root) - L(root) <= gap (absolute, nats), or U(root) - L(root) <=
+   relative_gap * U(root);
+2. the root is closed (e(root) = 0: nothing on the a_U paths is left to expand), which
+   is how ``gap = 0`` ends: U(root) - L(root) <= 1e-12 up to float rounding;
+3. ``max_nodes``: the next expansion could exceed ``max_nodes`` belief nodes (it adds at
+   most two);
+4. ``time_limit``: the wall time since the search started is at least ``time_limit``
+   seconds (checked between batches of expansions sized to take about 1 / 20 of the
+   time spent so far, at most 50 ms and at most the time left; one expansion is never
+   interrupted, so a run can overshoot by one batch).
+
+Without ``time_limit`` the search is deterministic (batches do not change the sequence
+of expansions); with it, where it stops depends on the machine.
+
+The answer is the root action of largest lower bound: L(root, a) over the expanded root
+actions and L_pi(root) for the policy's own action (ties, within TIE_TOLERANCE, to the
+lowest index); ``value`` = ``lower`` = L(root), ``upper`` = U(root), ``gap`` = U - L.
+
+Why it is valid (tests/test_anytime.py).  (i) Every L(n) is the exact expected value of
+a policy that follows the tree's best-L action at expanded nodes and pi below them, so
+L(n) <= V*_h(n).  (ii) U(n, a) >= Q*(n, a) when created (the bound's proof:
+reference/whittle.py notes (i)-(iv) for the Lagrangian bounds), and the backup keeps it:
+if U(child) >= V*(child) then R + gamma sum p U(child) >= Q*(n, a); so U(n) >= V*(n).
+(iii) Hence L(root) <= V*(root) <= U(root) after every expansion, and the returned action
+a has Q*(root, a) >= L(root, a) = L(root) >= V* - gap.  With gap 0 the run ends when the
+root is closed (at the latest when every a_U path is expanded down to h = 1 or depth T,
+where the bounds are exact), so value = V* and the action is optimal up to the 1e-12
+tie tolerance (``test_gap_zero_equals_exhaustive_search``,
+``test_gap_zero_equals_the_exact_reference``).  The tree is finite (depth T), so the
+search ends without a time limit.  All of this is float64 arithmetic: "exact" means the
+float value of the exact recursion, as for exhaustive search.
+
+Implementation.  Flat arrays (:class:`AnytimeTree`, a numba structref) indexed by belief
+node, with per-action rows s, R, U(n, a), L(n, a) and children; capacity starts at 1024
+nodes and doubles up to ``max_nodes``.  To evaluate a node the kernel sets the search's
+one LazyBelief (and the Lagrangian state's arm-tree nodes, ``sense_cell``) to the node's
+belief by resetting the touched cells to the root and touching the cells of its path
+from the root (at most T), then calls ``node_bounds`` as RTBSS does.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import networkx as nx
+import numpy as np
+from numba import njit, types
+from numba.experimental import structref
+
+from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch, untouch
+from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
+from mabsense.fast.search.bounds import WHITTLE_VARIANTS, greedy_index, node_bounds
+from mabsense.fast.search.index import (
+    IndexState,
+    check_lookahead,
+    index_choice,
+    new_index_state,
+    policy_value,
+    valid_bound_code,
+)
+from mabsense.fast.search.tree import Trace, new_trace
+from mabsense.fast.search.whittle import WhittleState, restore_cell, search_state, sense_cell
+
+if TYPE_CHECKING:
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.fast.search.planners import Decision
+
+__all__ = ["POLICIES", "STOP_REASONS", "Anytime", "AnytimeTree", "plot_trace", "search"]
+
+#: Default policies of the lower bound.
+POLICIES = ("greedy", "index")
+#: Why a search stopped (``Decision.stats["stopped"]``), by kernel code.
+STOP_REASONS = {1: "gap", 2: "closed", 3: "max_nodes", 4: "time_limit"}
+_RUNNING, _GAP, _CLOSED, _FULL, _TIME = 0, 1, 2, 3, 4
+#: Children slots: not expanded, or no child (p(z | b, a) = 0).
+NOT_EXPANDED, NO_CHILD = -1, -2
+#: Slots of ``meta``: belief nodes used, expansions, bound code, greedy policy, track arms.
+M_NODES, M_EXPANDED, M_CODE, M_GREEDY, M_TRACK = 0, 1, 2, 3, 4
+#: First capacity of the tree (belief nodes); it doubles up to ``max_nodes``.
+FIRST_CAPACITY = 1024
+#: Longest batch between two looks at the clock (seconds).
+MAX_SLICE = 0.05
+
+
+@dataclass(frozen=True)
+class Anytime:
+    """Best-first search with a certified gap (module docstring).
+
+    Attributes:
+        bound: the valid upper bound U, default ``"whittle-k"`` (a name of
+            ``index.VALID_BOUNDS``).
+        policy: the default policy of the lower bound below the frontier, default
+            ``"greedy"`` (pi_G) or ``"index"`` (fast/search/index.py).
+        lookahead: the index policy's lookahead H, default 4 (1..12; unused by greedy).
+        gap: stop when U(root) - L(root) <= gap, default 0.0 (nats, >= 0).
+        relative_gap: stop when U(root) - L(root) <= relative_gap * U(root), default 0.0
+            (>= 0; 0.01 is 1%).
+        time_limit: stop after this many seconds, default None (no limit; > 0).
+        max_nodes: stop before the tree could exceed this many belief nodes, default
+            500000 (>= 1; about 330 bytes each).
+    """
+
+    bound: str = "whittle-k"
+    policy: str = "greedy"
+    lookahead: int = 4
+    gap: float = 0.0
+    relative_gap: float = 0.0
+    time_limit: float | None = None
+    max_nodes: int = 500_000
+
+    def __post_init__(self) -> None:
+        valid_bound_code(self.bound)
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy: expected one of {list(POLICIES)}, got {self.policy!r}")
+        check_lookahead(self.lookahead)
+        for name in ("gap", "relative_gap"):
+            g = getattr(self, name)
+            if (
+                isinstance(g, bool)
+                or not isinstance(g, int | float)
+                or not math.isfinite(g)
+                or g < 0
+            ):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {g!r}")
+        t = self.time_limit
+        if t is not None and (
+            isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) or t <= 0
+        ):
+            raise ValueError(f"time_limit: expected None or a finite number > 0 (s), got {t!r}")
+        n = self.max_nodes
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"max_nodes: expected an integer >= 1, got {n!r}")
+
+    def _search(
+        self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
+    ) -> Decision:
+        return search(self, problem, belief, horizon, tree)
+
+
+# -- the tree (numba) -------------------------------------------------------------------
+
+#: Fields of an AnytimeTree: per belief node, per (node, action), then scratch.
+TREE_FIELDS = (
+    "parent",
+    "slot",
+    "obs",
+    "eta",
+    "depth",
+    "cell",
+    "post",
+    "upper",
+    "lower",
+    "policy",
+    "err",
+    "s",
+    "r",
+    "uq",
+    "lq",
+    "child",
+    "row",
+    "path",
+    "meta",
+)
+#: The fields sized by the capacity (the first 16).
+_PER_NODE = 16
+
+
+@structref.register
+class AnytimeTreeType(types.StructRef):
+    """The numba type of :class:`AnytimeTree`."""
+
+    def preprocess_fields(self, fields: tuple) -> tuple:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class AnytimeTree(structref.StructRefProxy):
+    """The search tree as flat arrays (module docstring).
+
+    Belief node n: ``parent`` node, ``slot`` (the action index j at the parent),
+    ``obs`` z, ``eta`` p(z | parent, a), ``depth``, ``cell`` x, ``post`` = P(Y_x = 1)
+    after the update (the lazy value its path touches), ``upper`` U(n), ``lower`` L(n),
+    ``policy`` L_pi(n), ``err`` e(n).  Per action j of A(x): ``s`` = p(y'_a = 1 | n, a),
+    ``r`` R(n, a), ``uq`` U(n, a) (-inf past |A(x)|), ``lq`` L(n, a) (-inf until
+    expanded), ``child[n, j, z]`` (NOT_EXPANDED, NO_CHILD or the child's id).  Scratch:
+    ``row`` (the rows node_bounds reads and writes), ``path`` (node ids by depth);
+    ``meta`` the M_* slots.
+    """
+
+
+structref.define_proxy(AnytimeTree, AnytimeTreeType, list(TREE_FIELDS))
+
+
+def _new_tree(capacity: int, width: int, horizon: int, meta: np.ndarray) -> AnytimeTree:
+    node = lambda dtype=np.float64: np.zeros(capacity, dtype=dtype)  # noqa: E731
+    return AnytimeTree(
+        node(np.int64),
+        node(np.int64),
+        node(np.int64),
+        node(),
+        node(np.int64),
+        node(np.int64),
+        node(),
+        node(),
+        node(),
+        node(),
+        node(),
+        np.zeros((capacity, width)),
+        np.zeros((capacity, width)),
+        np.zeros((capacity, width)),
+        np.zeros((capacity, width)),
+        np.zeros((capacity, width, 2), dtype=np.int64),
+        np.zeros((5, width)),
+        np.zeros(horizon + 1, dtype=np.int64),
+        meta,
+    )
+
+
+@njit(cache=True)
+def _fields(tr: AnytimeTree) -> tuple:
+    return (
+        tr.parent,
+        tr.slot,
+        tr.obs,
+        tr.eta,
+        tr.depth,
+        tr.cell,
+        tr.post,
+        tr.upper,
+        tr.lower,
+        tr.policy,
+        tr.err,
+        tr.s,
+        tr.r,
+        tr.uq,
+        tr.lq,
+        tr.child,
+        tr.row,
+        tr.path,
+        tr.meta,
+    )
+
+
+def _grow(tr: AnytimeTree, capacity: int) -> AnytimeTree:
+    """A copy of ``tr`` with room for ``capacity`` belief nodes."""
+    arrays = list(_fields(tr))
+    used = int(arrays[-1][M_NODES])
+    for i in range(_PER_NODE):
+        grown = np.zeros((capacity, *arrays[i].shape[1:]), dtype=arrays[i].dtype)
+        grown[:used] = arrays[i][:used]
+        arrays[i] = grown
+    return AnytimeTree(*arrays)
+
+
+@njit(cache=True)
+def _reset(b: LazyBelief, ws: WhittleState, track: bool) -> None:
+    """Back to the root belief: every touched cell to its root version (and arm node)."""
+    for k in range(b.meta[0]):
+        c = b.path[k]
+        b.p[c], b.t[c], b.version[c] = b.root_p[c], 0, 0
+        if track:
+            ws.node[c] = ws.cell_root[c]
+    b.meta[0] = 0
+
+
+@njit(cache=True)
+def _goto(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, n: int) -> None:
+    """Set b (and the arm nodes of ws) to belief node n: touch its path from the root."""
+    track = tr.meta[M_TRACK] == 1
+    _reset(b, ws, track)
+    k = n
+    while k > 0:
+        tr.path[tr.depth[k]] = k
+        k = tr.parent[k]
+    for dd in range(1, tr.depth[n] + 1):
+        k = tr.path[dd]
+        touch(b, tr.cell[k], tr.post[k], dd)
+        if track:
+            sense_cell(ws, tr.cell[k], dd - 1, tr.obs[k])
+
+
+@njit(cache=True)
+def _refresh(tr: AnytimeTree, b: LazyBelief, n: int) -> None:
+    """Back up U(n, a), L(n, a), U(n), L(n) and e(n) from n's children (module docstring)."""
+    x, gamma = tr.cell[n], b.gamma
+    up, lo = -np.inf, tr.policy[n]
+    best_j, best_u = -1, -np.inf
+    for j in range(b.n_actions[x]):
+        if tr.child[n, j, 0] != NOT_EXPANDED:
+            fu, fl = 0.0, 0.0
+            for z in range(2):
+                c = tr.child[n, j, z]
+                if c >= 0:
+                    fu += tr.eta[c] * tr.upper[c]
+                    fl += tr.eta[c] * tr.lower[c]
+            tr.uq[n, j] = min(tr.uq[n, j], tr.r[n, j] + gamma * fu)
+            tr.lq[n, j] = tr.r[n, j] + gamma * fl
+            lo = max(lo, tr.lq[n, j])
+        up = max(up, tr.uq[n, j])
+        if tr.uq[n, j] > best_u:
+            best_j, best_u = j, tr.uq[n, j]
+    tr.upper[n] = min(tr.upper[n], up)
+    tr.lower[n] = max(tr.lower[n], lo)
+    if b.horizon - tr.depth[n] <= 1 or tr.upper[n] - tr.lower[n] <= TIE_TOLERANCE:
+        tr.err[n] = 0.0
+    elif tr.child[n, best_j, 0] == NOT_EXPANDED:
+        tr.err[n] = tr.upper[n] - tr.lower[n]
+    else:
+        e = 0.0
+        for z in range(2):
+            c = tr.child[n, best_j, z]
+            if c >= 0:
+                e = max(e, tr.eta[c] * tr.err[c])
+        tr.err[n] = gamma * e
+
+
+@njit(cache=True)
+def _evaluate(
+    tr: AnytimeTree, b: LazyBelief, ws: WhittleState, ix: IndexState, off: Trace, n: int
+) -> None:
+    """U(n, a), R(n, a), s and L_pi(n) of a new belief node n, whose belief b holds."""
+    d, x = tr.depth[n], tr.cell[n]
+    width = tr.s.shape[1]
+    for j in range(width):
+        tr.child[n, j, 0], tr.child[n, j, 1] = NOT_EXPANDED, NOT_EXPANDED
+        tr.lq[n, j], tr.uq[n, j] = -np.inf, -np.inf
+    tr.upper[n], tr.lower[n] = np.inf, -np.inf
+    if d == b.horizon:  # a leaf: V_0 = 0
+        tr.upper[n], tr.lower[n], tr.policy[n], tr.err[n] = 0.0, 0.0, 0.0, 0.0
+        return
+    row = tr.row
+    for j in range(b.n_actions[x]):
+        s, r, found = memo_lookup(b, b.actions[x, j], d)
+        if not found:
+            s, r = fill_memo(b, b.actions[x, j], d)
+        row[0, j], row[1, j] = s, r
+    greedy = tr.meta[M_GREEDY] == 1
+    value = node_bounds(tr.meta[M_CODE], greedy, b, ws, x, d, row)
+    if not greedy:
+        value = policy_value(b, ix, off, x, d, np.int64(-1))  # no literal: numba #6713
+    for j in range(b.n_actions[x]):
+        tr.s[n, j], tr.r[n, j], tr.uq[n, j] = row[0, j], row[1, j], row[2, j]
+    tr.policy[n] = value
+    _refresh(tr, b, n)
+
+
+@njit(cache=True)
+def _new_node(
+    tr: AnytimeTree, parent: int, j: int, z: int, eta: float, d: int, x: int, p: float
+) -> int:
+    n = tr.meta[M_NODES]
+    tr.meta[M_NODES] += 1
+    tr.parent[n], tr.slot[n], tr.obs[n], tr.eta[n] = parent, j, z, eta
+    tr.depth[n], tr.cell[n], tr.post[n] = d, x, p
+    return n
+
+
+@njit(cache=True)
+def _expand(
+    tr: AnytimeTree,
+    b: LazyBelief,
+    ws: WhittleState,
+    ix: IndexState,
+    off: Trace,
+    n: int,
+    j: int,
+) -> None:
+    """Create and evaluate the children tau(n, a_j, z) of positive probability."""
+    track = tr.meta[M_TRACK] == 1
+    _goto(tr, b, ws, n)
+    d, x = tr.depth[n], tr.cell[n]
+    a, s = b.actions[x, j], tr.s[n, j]
+    pz0, pz1 = likelihoods(b, s)
+    for z in range(2):
+        eta = pz0 if z == 0 else pz1
+        if not eta > 0.0:
+            tr.child[n, j, z] = NO_CHILD
+            continue
+        p = posterior(b, s, z, eta)
+        c = _new_node(tr, n, j, z, eta, d + 1, a, p)
+        tr.child[n, j, z] = c
+        old = touch(b, a, p, d + 1)
+        saved = sense_cell(ws, a, d, z) if track else 0
+        _evaluate(tr, b, ws, ix, off, c)
+        if track:
+            restore_cell(ws, a, saved)
+        untouch(b, a, old)
+    tr.meta[M_EXPANDED] += 1
+
+
+@njit(cache=True)
+def _select(tr: AnytimeTree, b: LazyBelief) -> tuple[int, int]:
+    """The frontier pair (n, a_U(n)) of largest error: descend along a_U and p(z) e(child)."""
+    n = 0
+    while True:
+        x = tr.cell[n]
+        best_j, best_u = 0, -np.inf
+        for j in range(b.n_actions[x]):
+            if tr.uq[n, j] > best_u:
+                best_j, best_u = j, tr.uq[n, j]
+        if tr.child[n, best_j, 0] == NOT_EXPANDED:
+            return n, best_j
+        nxt, e = -1, -1.0
+        for z in range(2):
+            c = tr.child[n, best_j, z]
+            if c >= 0 and tr.eta[c] * tr.err[c] > e:
+                nxt, e = c, tr.eta[c] * tr.err[c]
+        n = nxt
+
+
+@njit(cache=True)
+def _run(
+    tr: AnytimeTree,
+    b: LazyBelief,
+    ws: WhittleState,
+    ix: IndexState,
+    off: Trace,
+    budget: int,
+    gap: float,
+    relative: float,
+    capacity: int,
+) -> int:
+    """At most ``budget`` expansions; returns why it stopped (0: budget spent)."""
+    for _ in range(budget):
+        width = tr.upper[0] - tr.lower[0]
+        if width <= gap or width <= relative * tr.upper[0]:
+            return _GAP
+        if tr.err[0] <= 0.0:
+            return _CLOSED
+        if tr.meta[M_NODES] + 2 > capacity:
+            return _FULL
+        n, j = _select(tr, b)
+        _expand(tr, b, ws, ix, off, n, j)
+        k = n
+        while k >= 0:
+            _refresh(tr, b, k)
+            k = tr.parent[k]
+    return _RUNNING
+
+
+@njit(cache=True)
+def _start(
+    tr: AnytimeTree, b: LazyBelief, ws: WhittleState, ix: IndexState, off: Trace, x: int
+) -> None:
+    """Create and evaluate the root (cell x, depth 0)."""
+    n = _new_node(tr, -1, -1, -1, 1.0, 0, x, 0.0)
+    _evaluate(tr, b, ws, ix, off, n)
+
+
+@njit(cache=True)
+def _policy_choice(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, ix: IndexState) -> int:
+    """The default policy's action index at the root."""
+    _reset(b, ws, tr.meta[M_TRACK] == 1)
+    x = tr.cell[0]
+    if tr.meta[M_GREEDY] == 1:
+        return greedy_index(tr.r[0], b.n_actions[x])
+    return index_choice(b, ix, x, 0)
+
+
+@njit(cache=True)
+def _status(tr: AnytimeTree) -> tuple[float, float, int, int]:
+    """(L(root), U(root), belief nodes, expansions)."""
+    return tr.lower[0], tr.upper[0], tr.meta[M_NODES], tr.meta[M_EXPANDED]
+
+
+# -- the planner (Python) -------------------------------------------------------------
+
+
+def _slice(elapsed: float, limit: float | None) -> float:
+    """Seconds the next batch should take (module docstring, rule 4)."""
+    wanted = min(max(elapsed / 20.0, 2e-4), MAX_SLICE)
+    if limit is not None:
+        wanted = min(wanted, max(limit - elapsed, 0.0))
+    return wanted
+
+
+def search(
+    settings: Anytime, problem: FactoredProblem, belief: Belief, horizon: int, tree: bool
+) -> Decision:
+    """Run the anytime search at ``belief`` (inputs checked by ``plan``); a Decision whose
+    stats hold ``lower``, ``upper``, ``gap``, ``stopped`` and the ``trace``."""
+    from mabsense.fast.search.planners import Decision
+
+    start = time.perf_counter()
+    code = valid_bound_code(settings.bound)
+    greedy = settings.policy == "greedy"
+    model = problem.search_model(horizon)
+    b = root_belief(model, np.array(belief.p))
+    variant = WHITTLE_VARIANTS.get(code)
+    ws = search_state(problem, belief, horizon, variant)
+    ix = new_index_state(model, 1 if greedy else settings.lookahead)
+    off = new_trace(horizon, model.actions.shape[1])
+    meta = np.array([0, 0, code, int(greedy), int(variant is not None)], dtype=np.int64)
+    capacity = min(settings.max_nodes, FIRST_CAPACITY)
+    tr = _new_tree(max(capacity, 1), model.actions.shape[1], horizon, meta)
+    _start(tr, b, ws, ix, off, belief.x)
+    trace = [(time.perf_counter() - start, *_status(tr))]
+    budget, reason = 8, _RUNNING
+    while True:
+        before = time.perf_counter()
+        done_before = trace[-1][4]
+        reason = _run(tr, b, ws, ix, off, budget, settings.gap, settings.relative_gap, capacity)
+        now = time.perf_counter()
+        trace.append((now - start, *_status(tr)))
+        if reason == _FULL and capacity < settings.max_nodes:
+            capacity = min(2 * capacity, settings.max_nodes)
+            tr = _grow(tr, capacity)
+            continue
+        if reason != _RUNNING:
+            break
+        if settings.time_limit is not None and now - start >= settings.time_limit:
+            reason = _TIME
+            break
+        per = (now - before) / max(trace[-1][4] - done_before, 1)
+        budget = max(1, min(int(_slice(now - start, settings.time_limit) / per), 1 << 20))
+    policy_j = int(_policy_choice(tr, b, ws, ix))
+    seconds = time.perf_counter() - start
+    return _decision(Decision, tr, problem, belief, policy_j, seconds, reason, trace, tree)
+
+
+def _decision(
+    decision: type,
+    tr: AnytimeTree,
+    problem: FactoredProblem,
+    belief: Belief,
+    policy_j: int,
+    seconds: float,
+    reason: int,
+    trace: list[tuple],
+    tree: bool,
+) -> Decision:
+    """The answer (module docstring): the root action of largest L(root, a)."""
+    f = dict(zip(TREE_FIELDS, _fields(tr), strict=True))
+    actions = problem.action_set(belief.x)
+    expanded = {j: float(f["lq"][0, j]) for j in range(len(actions)) if f["child"][0, j, 0] != -1}
+    policy_value = float(f["policy"][0])
+    best_j, best = -1, -math.inf
+    for j in range(len(actions)):
+        value = max(expanded.get(j, -math.inf), policy_value if j == policy_j else -math.inf)
+        if value > best + TIE_TOLERANCE:
+            best_j, best = j, value
+    lower, upper = float(f["lower"][0]), float(f["upper"][0])
+    q_values = {actions[j]: q for j, q in expanded.items()}
+    q_values.setdefault(actions[policy_j], policy_value)
+    return decision(
+        action=actions[best_j],
+        value=lower,
+        q_values=q_values,
+        belief_nodes=int(f["meta"][M_NODES]),
+        action_nodes=int(f["meta"][M_EXPANDED]),
+        seconds=seconds,
+        tree=_graph(f, problem) if tree else None,
+        stats={
+            "lower": lower,
+            "upper": upper,
+            "gap": upper - lower,
+            "stopped": STOP_REASONS[reason],
+            "policy_action": actions[policy_j],
+            "policy_value": policy_value,
+            "upper_bounds": {a: float(f["uq"][0, j]) for j, a in enumerate(actions)},
+            "root_bound": upper,
+            "trace": [(float(t), float(lo), float(up), int(n)) for t, lo, up, n, _ in trace],
+        },
+    )
+
+
+def _graph(f: dict[str, np.ndarray], problem: FactoredProblem) -> nx.DiGraph:
+    """The tree as a DiGraph (fast/search/tree.py attributes): belief nodes keep their ids
+    (0 the root) with ``lower``, ``upper``, ``value`` = L and ``error`` e(n); every action of
+    an evaluated node is an action node with ``upper`` U(n, a), ``reward`` R(n, a),
+    ``expanded``, and ``lower`` = ``value`` = L(n, a) when expanded."""
+    nodes = int(f["meta"][M_NODES])
+    horizon = len(f["path"]) - 1
+    g = nx.DiGraph()
+    for n in range(nodes):
+        attrs: dict[str, object] = {
+            "kind": "belief",
+            "depth": int(f["depth"][n]),
+            "x": int(f["cell"][n]),
+            "lower": float(f["lower"][n]),
+            "upper": float(f["upper"][n]),
+            "value": float(f["lower"][n]),
+            "error": float(f["err"][n]),
+        }
+        if n > 0:
+            attrs.update(
+                action=int(f["cell"][n]),
+                observation=int(f["obs"][n]),
+                probability=float(f["eta"][n]),
+            )
+        g.add_node(n, **attrs)
+    next_id = nodes
+    for n in range(nodes):
+        if f["depth"][n] == horizon:
+            continue
+        for j, a in enumerate(problem.action_set(int(f["cell"][n]))):
+            children = [int(c) for c in f["child"][n, j] if c >= 0]
+            attrs = {
+                "kind": "action",
+                "depth": int(f["depth"][n]),
+                "action": a,
+                "pruned": False,
+                "expanded": bool(f["child"][n, j, 0] != NOT_EXPANDED),
+                "upper": float(f["uq"][n, j]),
+                "reward": float(f["r"][n, j]),
+            }
+            if attrs["expanded"]:
+                attrs["lower"] = attrs["value"] = float(f["lq"][n, j])
+            g.add_node(next_id, **attrs)
+            g.add_edge(n, next_id)
+            for c in children:
+                g.add_edge(next_id, c)
+            next_id += 1
+    return g
+
+
+def plot_trace(trace: list[tuple], path: str | Path, title: str = "") -> None:
+    """Plot L and U at the root against time (ms, log scale) to ``path`` (PNG).
+
+    ``trace`` is ``Decision.stats["trace"]``: (seconds, L, U, belief nodes) rows.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = [max(row[0], 1e-6) * 1e3 for row in trace]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    ax.step(t, [row[2] for row in trace], where="post", label="U (upper bound)")
+    ax.step(t, [row[1] for row in trace], where="post", label="L (lower bound)")
+    ax.set_xscale("log")
+    ax.set_xlabel("time since the search started (ms)")
+    ax.set_ylabel("value at the root (nats)")
+    last = trace[-1]
+    ax.set_title(title or f"gap {last[2] - last[1]:.3g} nats, {last[3]} belief nodes")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
