@@ -1,6 +1,7 @@
 """The experiments' subcommands: ``mabsense reproduce``, ``report`` and ``bench``.
 
-* ``reproduce``: the experiments of Section VI (module ``runner``), then the reports.
+* ``reproduce``: the experiments of Section VI (module ``runner``), then the reports,
+  and the scaling report (module ``scaling``, measured afresh on every run).
   The quick default writes its reports under the results folder
   (``results/reports/``) and never touches the committed ``reports/``; ``--full``
   (or an explicit ``--reports``) writes ``reports/``.
@@ -120,6 +121,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     folder = reports_folder(args.reports, args.full, args.results)
     for path in write_reports(records, _report_meta(meta), folder):
         print(f"wrote {path}")
+    from mabsense.fast.experiments.scaling import write_scaling_report  # issue 13
+
+    command = portable_command("mabsense reproduce", args.argv)
+    print(f"wrote {write_scaling_report(folder, full=args.full, seed=args.seed, command=command)}")
     return 0
 
 

@@ -13,21 +13,23 @@ every a in A(x) the bound code gives
 
     U(n, a) = R(n, a) + gamma sum_z p(z | n, a) U_{h-1}(tau(n, a, z))   >= Q*(n, a)
 
-(``node_bounds``; U(n, a) = R(n, a) = Q*_1 at h = 1), and the default policy's exact value
-L_pi(n) = V^pi_h(n) (pi_G's greedy tree of fast/search/bounds.py, or
-``index.policy_value``).  A node at depth T is a leaf with U = L = 0.  An *expanded
-node* is an action node (n, a) whose children tau(n, a, z), one per z with p(z | n, a) >
-0, were created and evaluated; ``action_nodes`` counts them and ``belief_nodes`` counts
-the belief nodes created, root and depth-T leaves included (the convention of
-fast/search/exhaustive.py).  After an expansion the path to the root is backed up:
+(``node_bounds``), and the default policy's exact value L_pi(n) = V^pi_h(n) (pi_G's
+greedy tree of fast/search/bounds.py, or ``index.policy_value``).  A node with h <=
+EXACT_H = 2 is instead *solved* when created: U(n, a) = L(n, a) = Q*_h(n, a) by the
+depth-first recursion of eq. (3) (at most 50 rewards), so it is a closed leaf; the
+action nodes those recursions evaluate are counted apart (``solved_action_nodes``).  A
+node at depth T is a leaf with U = L = 0.  An *expanded node* is an action node (n, a)
+whose children tau(n, a, z), one per z with p(z | n, a) > 0, were created and evaluated;
+``action_nodes`` counts them and ``belief_nodes`` counts the belief nodes created, root
+and depth-T leaves included (the convention of fast/search/exhaustive.py).  After an
+expansion the path to the root is backed up:
 
     U(n, a) <- min(U(n, a), R(n, a) + gamma sum_z p(z) U(child_z))      (a expanded)
     L(n, a)  = R(n, a) + gamma sum_z p(z) L(child_z)                      (a expanded)
     U(n)    <- min(U(n), max_a U(n, a)),   L(n) <- max(L(n), L_pi(n), max_a L(n, a)).
 
-Where to expand (AEMS2).  A node is *closed* when h <= 1 (V*_1 = max_a R is known
-exactly: U(n) = max_a R(n, a) and L_pi = R(n, pi(n)); the two differ by at most the tie
-tolerance) or U(n) - L(n) <= TIE_TOLERANCE (1e-12 nats).  Its error is e(n) = 0 when
+Where to expand (AEMS2).  A node is *closed* when h <= 1 or U(n) - L(n) <= TIE_TOLERANCE
+(1e-12 nats; every solved node is).  Its error is e(n) = 0 when
 closed; else, with a_U = argmax_a U(n, a) (lowest index on ties), e(n) = U(n) - L(n) if
 (n, a_U) is not expanded, and gamma max_z p(z | n, a_U) e(child_z) if it is.  So e(root)
 is the largest contribution gamma^d prod p(z) (U - L) of a frontier node reached by
@@ -42,10 +44,12 @@ Stopping rules, checked before every expansion, whichever comes first:
    is how ``gap = 0`` ends: U(root) - L(root) <= 1e-12 up to float rounding;
 3. ``max_nodes``: the next expansion could exceed ``max_nodes`` belief nodes (it adds at
    most two);
-4. ``time_limit``: the wall time since the search started is at least ``time_limit``
-   seconds (checked between batches of expansions sized to take about 1 / 20 of the
-   time spent so far, at most 50 ms and at most the time left; one expansion is never
-   interrupted, so a run can overshoot by one batch).
+4. ``time_limit``: the wall time since the search started (set-up included) is at least
+   ``time_limit`` seconds, checked between batches of expansions sized to take about
+   1 / 20 of the time spent so far, at most 50 ms and at most the time left (the first
+   batch is 8 expansions); one expansion is never interrupted, so a run can overshoot
+   by one batch and never stops before its root is evaluated.  Without a time limit
+   batches are 256 expansions and then at least four times the last one.
 
 Without ``time_limit`` the search is deterministic (batches do not change the sequence
 of expansions); with it, where it stops depends on the machine.
@@ -61,7 +65,7 @@ reference/whittle.py notes (i)-(iv) for the Lagrangian bounds), and the backup k
 if U(child) >= V*(child) then R + gamma sum p U(child) >= Q*(n, a); so U(n) >= V*(n).
 (iii) Hence L(root) <= V*(root) <= U(root) after every expansion, and the returned action
 a has Q*(root, a) >= L(root, a) = L(root) >= V* - gap.  With gap 0 the run ends when the
-root is closed (at the latest when every a_U path is expanded down to h = 1 or depth T,
+root is closed (at the latest when every a_U path is expanded down to solved nodes,
 where the bounds are exact), so value = V* and the action is optimal up to the 1e-12
 tie tolerance (``test_gap_zero_equals_exhaustive_search``,
 ``test_gap_zero_equals_the_exact_reference``).  The tree is finite (depth T), so the
@@ -70,16 +74,22 @@ float value of the exact recursion, as for exhaustive search.
 
 Implementation.  Flat arrays (:class:`AnytimeTree`, a numba structref) indexed by belief
 node, with per-action rows s, R, U(n, a), L(n, a) and children; capacity starts at 1024
-nodes and doubles up to ``max_nodes``.  To evaluate a node the kernel sets the search's
-one LazyBelief (and the Lagrangian state's arm-tree nodes, ``sense_cell``) to the node's
+nodes and doubles up to ``max_nodes`` (trees up to REUSE_CAPACITY nodes are kept for the
+problem's next decision).  To evaluate a node the kernel sets the search's one
+LazyBelief (and the Lagrangian state's arm-tree nodes, ``sense_cell``) to the node's
 belief by resetting the touched cells to the root and touching the cells of its path
-from the root (at most T), then calls ``node_bounds`` as RTBSS does.
+from the root (at most T), then calls ``node_bounds`` as RTBSS does.  Where the arm
+trees of fast/search/whittle.py would exceed ``arms.COMPACT_ABOVE`` = 1e6 nodes
+(M (3^T - 1) / 2: 6 x 6 at T = 10, 20 x 20 from T = 8), ``whittle-k`` comes from the
+compact trees of fast/search/arms.py instead (the same values,
+tests/test_anytime_arms.py); ``stats["bound_trees"]`` says which.
 """
 
 from __future__ import annotations
 
 import math
 import time
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -91,7 +101,22 @@ from numba.experimental import structref
 
 from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch, untouch
 from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
-from mabsense.fast.search.bounds import WHITTLE_VARIANTS, greedy_index, node_bounds
+from mabsense.fast.search.arms import (
+    ArmState,
+    arm_row,
+    arm_state,
+    empty_arm_state,
+    reset_arm,
+    restore_arm,
+    sense_arm,
+    uses_compact_trees,
+)
+from mabsense.fast.search.bounds import (
+    BOUND_NONE,
+    WHITTLE_VARIANTS,
+    greedy_index,
+    node_bounds,
+)
 from mabsense.fast.search.index import (
     IndexState,
     check_lookahead,
@@ -117,8 +142,15 @@ STOP_REASONS = {1: "gap", 2: "closed", 3: "max_nodes", 4: "time_limit"}
 _RUNNING, _GAP, _CLOSED, _FULL, _TIME = 0, 1, 2, 3, 4
 #: Children slots: not expanded, or no child (p(z | b, a) = 0).
 NOT_EXPANDED, NO_CHILD = -1, -2
-#: Slots of ``meta``: belief nodes used, expansions, bound code, greedy policy, track arms.
-M_NODES, M_EXPANDED, M_CODE, M_GREEDY, M_TRACK = 0, 1, 2, 3, 4
+#: Slots of ``meta``: belief nodes used, expansions, bound code, greedy policy, track the
+#: arm nodes of fast/search/whittle.py, use the compact arm trees of fast/search/arms.py.
+M_NODES, M_EXPANDED, M_CODE, M_GREEDY, M_TRACK, M_ARMS, M_SOLVED, M_EXACT = range(8)
+#: Belief nodes with at most this many decisions left are solved exactly when created
+#: (eq. 3 by depth-first recursion: U = L = V*_h), so they are closed leaves of the tree.
+EXACT_H = 2
+#: Trees up to this capacity are kept per problem and horizon and reused by the next
+#: decision (larger ones are freed with the decision).
+REUSE_CAPACITY = 1 << 14
 #: First capacity of the tree (belief nodes); it doubles up to ``max_nodes``.
 FIRST_CAPACITY = 1024
 #: Longest batch between two looks at the clock (seconds).
@@ -158,12 +190,8 @@ class Anytime:
         check_lookahead(self.lookahead)
         for name in ("gap", "relative_gap"):
             g = getattr(self, name)
-            if (
-                isinstance(g, bool)
-                or not isinstance(g, int | float)
-                or not math.isfinite(g)
-                or g < 0
-            ):
+            number = isinstance(g, int | float) and not isinstance(g, bool)
+            if not number or not math.isfinite(g) or g < 0:
                 raise ValueError(f"{name}: expected a finite number >= 0, got {g!r}")
         t = self.time_limit
         if t is not None and (
@@ -295,21 +323,24 @@ def _grow(tr: AnytimeTree, capacity: int) -> AnytimeTree:
 
 
 @njit(cache=True)
-def _reset(b: LazyBelief, ws: WhittleState, track: bool) -> None:
-    """Back to the root belief: every touched cell to its root version (and arm node)."""
+def _reset(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState) -> None:
+    """Back to the root belief: every touched cell to its root version (and arm nodes)."""
+    track, compact = tr.meta[M_TRACK] == 1, tr.meta[M_ARMS] == 1
     for k in range(b.meta[0]):
         c = b.path[k]
         b.p[c], b.t[c], b.version[c] = b.root_p[c], 0, 0
         if track:
             ws.node[c] = ws.cell_root[c]
+        if compact:
+            reset_arm(arms, c)
     b.meta[0] = 0
 
 
 @njit(cache=True)
-def _goto(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, n: int) -> None:
-    """Set b (and the arm nodes of ws) to belief node n: touch its path from the root."""
-    track = tr.meta[M_TRACK] == 1
-    _reset(b, ws, track)
+def _goto(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState, n: int) -> None:
+    """Set b (and the arm nodes) to belief node n: touch its path from the root."""
+    track, compact = tr.meta[M_TRACK] == 1, tr.meta[M_ARMS] == 1
+    _reset(tr, b, ws, arms)
     k = n
     while k > 0:
         tr.path[tr.depth[k]] = k
@@ -319,6 +350,8 @@ def _goto(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, n: int) -> None:
         touch(b, tr.cell[k], tr.post[k], dd)
         if track:
             sense_cell(ws, tr.cell[k], dd - 1, tr.obs[k])
+        if compact:
+            sense_arm(arms, tr.cell[k], dd - 1, tr.obs[k])
 
 
 @njit(cache=True)
@@ -337,7 +370,7 @@ def _refresh(tr: AnytimeTree, b: LazyBelief, n: int) -> None:
                     fl += tr.eta[c] * tr.lower[c]
             tr.uq[n, j] = min(tr.uq[n, j], tr.r[n, j] + gamma * fu)
             tr.lq[n, j] = tr.r[n, j] + gamma * fl
-            lo = max(lo, tr.lq[n, j])
+        lo = max(lo, tr.lq[n, j])  # -inf until expanded, Q* at a solved node
         up = max(up, tr.uq[n, j])
         if tr.uq[n, j] > best_u:
             best_j, best_u = j, tr.uq[n, j]
@@ -357,8 +390,60 @@ def _refresh(tr: AnytimeTree, b: LazyBelief, n: int) -> None:
 
 
 @njit(cache=True)
+def _exact_value(b: LazyBelief, x: int, d: int, counts: np.ndarray) -> float:
+    """V*_h(b) of eq. (3) at the lazy belief b in cell x at depth d, h = T - d >= 1, by
+    depth-first recursion (as fast/search/exhaustive.py); counts[M_SOLVED] += action nodes.
+
+    Entered only with typed (never literal) arguments: numba issue #6713.
+    """
+    best = -np.inf
+    for j in range(b.n_actions[x]):
+        a = b.actions[x, j]
+        s, r, found = memo_lookup(b, a, d)
+        if not found:
+            s, r = fill_memo(b, a, d)
+        counts[M_SOLVED] += 1
+        future = 0.0
+        if d + 1 < b.horizon:
+            pz0, pz1 = likelihoods(b, s)
+            for z in range(2):
+                eta = pz0 if z == 0 else pz1
+                if eta > 0.0:
+                    old = touch(b, a, posterior(b, s, z, eta), d + 1)
+                    future += eta * _exact_value(b, a, d + 1, counts)
+                    untouch(b, a, old)
+        best = max(best, r + b.gamma * future)
+    return best
+
+
+@njit(cache=True)
+def _solve(tr: AnytimeTree, b: LazyBelief, n: int) -> None:
+    """A new node n with h <= EXACT_H: U(n, a) = L(n, a) = Q*_h(n, a) for every action."""
+    d, x = tr.depth[n], tr.cell[n]
+    for j in range(b.n_actions[x]):
+        a, s = b.actions[x, j], tr.s[n, j]
+        future = 0.0
+        tr.meta[M_SOLVED] += 1
+        if d + 1 < b.horizon:
+            pz0, pz1 = likelihoods(b, s)
+            for z in range(2):
+                eta = pz0 if z == 0 else pz1
+                if eta > 0.0:
+                    old = touch(b, a, posterior(b, s, z, eta), d + 1)
+                    future += eta * _exact_value(b, a, d + 1, tr.meta)
+                    untouch(b, a, old)
+        tr.uq[n, j] = tr.lq[n, j] = tr.r[n, j] + b.gamma * future
+
+
+@njit(cache=True)
 def _evaluate(
-    tr: AnytimeTree, b: LazyBelief, ws: WhittleState, ix: IndexState, off: Trace, n: int
+    tr: AnytimeTree,
+    b: LazyBelief,
+    ws: WhittleState,
+    arms: ArmState,
+    ix: IndexState,
+    off: Trace,
+    n: int,
 ) -> None:
     """U(n, a), R(n, a), s and L_pi(n) of a new belief node n, whose belief b holds."""
     d, x = tr.depth[n], tr.cell[n]
@@ -376,8 +461,18 @@ def _evaluate(
         if not found:
             s, r = fill_memo(b, b.actions[x, j], d)
         row[0, j], row[1, j] = s, r
-    greedy = tr.meta[M_GREEDY] == 1
-    value = node_bounds(tr.meta[M_CODE], greedy, b, ws, x, d, row)
+        tr.s[n, j], tr.r[n, j] = s, r
+    if b.horizon - d <= tr.meta[M_EXACT]:  # closed at once: V*_h by recursion
+        _solve(tr, b, n)
+        tr.policy[n] = -np.inf
+        for j in range(b.n_actions[x]):
+            tr.policy[n] = max(tr.policy[n], tr.lq[n, j])  # V*_h
+        _refresh(tr, b, n)
+        return
+    greedy, compact = tr.meta[M_GREEDY] == 1, tr.meta[M_ARMS] == 1
+    value = node_bounds(BOUND_NONE if compact else tr.meta[M_CODE], greedy, b, ws, x, d, row)
+    if compact:
+        arm_row(arms, b, x, d, row)
     if not greedy:
         value = policy_value(b, ix, off, x, d, np.int64(-1))  # no literal: numba #6713
     for j in range(b.n_actions[x]):
@@ -402,14 +497,15 @@ def _expand(
     tr: AnytimeTree,
     b: LazyBelief,
     ws: WhittleState,
+    arms: ArmState,
     ix: IndexState,
     off: Trace,
     n: int,
     j: int,
 ) -> None:
     """Create and evaluate the children tau(n, a_j, z) of positive probability."""
-    track = tr.meta[M_TRACK] == 1
-    _goto(tr, b, ws, n)
+    track, compact = tr.meta[M_TRACK] == 1, tr.meta[M_ARMS] == 1
+    _goto(tr, b, ws, arms, n)
     d, x = tr.depth[n], tr.cell[n]
     a, s = b.actions[x, j], tr.s[n, j]
     pz0, pz1 = likelihoods(b, s)
@@ -423,9 +519,12 @@ def _expand(
         tr.child[n, j, z] = c
         old = touch(b, a, p, d + 1)
         saved = sense_cell(ws, a, d, z) if track else 0
-        _evaluate(tr, b, ws, ix, off, c)
+        kept = sense_arm(arms, a, d, z) if compact else 0
+        _evaluate(tr, b, ws, arms, ix, off, c)
         if track:
             restore_cell(ws, a, saved)
+        if compact:
+            restore_arm(arms, a, kept)
         untouch(b, a, old)
     tr.meta[M_EXPANDED] += 1
 
@@ -455,44 +554,58 @@ def _run(
     tr: AnytimeTree,
     b: LazyBelief,
     ws: WhittleState,
+    arms: ArmState,
     ix: IndexState,
     off: Trace,
     budget: int,
     gap: float,
     relative: float,
     capacity: int,
-) -> int:
-    """At most ``budget`` expansions; returns why it stopped (0: budget spent)."""
+) -> tuple[int, float, float, int, int]:
+    """At most ``budget`` expansions; returns (why it stopped (0: budget spent), L(root),
+    U(root), belief nodes, expansions)."""
+    reason = _RUNNING
     for _ in range(budget):
         width = tr.upper[0] - tr.lower[0]
         if width <= gap or width <= relative * tr.upper[0]:
-            return _GAP
+            reason = _GAP
+            break
         if tr.err[0] <= 0.0:
-            return _CLOSED
+            reason = _CLOSED
+            break
         if tr.meta[M_NODES] + 2 > capacity:
-            return _FULL
+            reason = _FULL
+            break
         n, j = _select(tr, b)
-        _expand(tr, b, ws, ix, off, n, j)
+        _expand(tr, b, ws, arms, ix, off, n, j)
         k = n
         while k >= 0:
             _refresh(tr, b, k)
             k = tr.parent[k]
-    return _RUNNING
+    return reason, tr.lower[0], tr.upper[0], tr.meta[M_NODES], tr.meta[M_EXPANDED]
 
 
 @njit(cache=True)
 def _start(
-    tr: AnytimeTree, b: LazyBelief, ws: WhittleState, ix: IndexState, off: Trace, x: int
+    tr: AnytimeTree,
+    b: LazyBelief,
+    ws: WhittleState,
+    arms: ArmState,
+    ix: IndexState,
+    off: Trace,
+    x: int,
 ) -> None:
     """Create and evaluate the root (cell x, depth 0)."""
     n = _new_node(tr, -1, -1, -1, 1.0, 0, x, 0.0)
-    _evaluate(tr, b, ws, ix, off, n)
+    _evaluate(tr, b, ws, arms, ix, off, n)
 
 
 @njit(cache=True)
-def _policy_choice(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, ix: IndexState) -> int:
+def _policy_choice(
+    tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState, ix: IndexState
+) -> int:
     """The default policy's action index at the root."""
-    _reset(b, ws, tr.meta[M_TRACK] == 1)
+    _reset(tr, b, ws, arms)
     x = tr.cell[0]
     if tr.meta[M_GREEDY] == 1:
         return greedy_index(tr.r[0], b.n_actions[x])
@@ -506,6 +619,53 @@ def _status(tr: AnytimeTree) -> tuple[float, float, int, int]:
 
 
 # -- the planner (Python) -------------------------------------------------------------
+
+
+#: Per problem: {(horizon, "tree"): (tree, capacity), ("index", horizon, H): state}.
+_SCRATCH: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _tree_for(
+    problem: FactoredProblem, horizon: int, max_nodes: int, meta: np.ndarray
+) -> tuple[AnytimeTree, int]:
+    """An empty tree (a kept one when there is one) and the capacity to search with."""
+    kept = _SCRATCH.setdefault(problem, {}).get((horizon, "tree"))
+    width = problem.actions.shape[1]
+    if kept is None:
+        capacity = min(max_nodes, FIRST_CAPACITY)
+        tr = _new_tree(capacity, width, horizon, meta)
+        _keep(problem, horizon, tr, capacity)
+        return tr, capacity
+    tr, capacity = kept
+    _set_meta(tr, meta)
+    return tr, min(capacity, max_nodes)
+
+
+def _keep(problem: FactoredProblem, horizon: int, tr: AnytimeTree, capacity: int) -> None:
+    if capacity <= REUSE_CAPACITY:
+        _SCRATCH.setdefault(problem, {})[(horizon, "tree")] = (tr, capacity)
+
+
+def _index_state_for(problem: FactoredProblem, model: object, lookahead: int) -> IndexState:
+    """The problem's index state for (horizon, lookahead), its cache emptied."""
+    key = ("index", model.horizon, lookahead)
+    states = _SCRATCH.setdefault(problem, {})
+    if key not in states:
+        states[key] = new_index_state(model, lookahead)
+    ix = states[key]
+    _clear_index(ix)
+    return ix
+
+
+@njit(cache=True)
+def _set_meta(tr: AnytimeTree, meta: np.ndarray) -> None:
+    tr.meta[:] = meta
+
+
+@njit(cache=True)
+def _clear_index(ix: IndexState) -> None:
+    ix.stamp[:, :] = 0
+    ix.counts[0] = 0
 
 
 def _slice(elapsed: float, limit: float | None) -> float:
@@ -528,25 +688,32 @@ def search(
     greedy = settings.policy == "greedy"
     model = problem.search_model(horizon)
     b = root_belief(model, np.array(belief.p))
-    variant = WHITTLE_VARIANTS.get(code)
+    compact = uses_compact_trees(problem, horizon, code)
+    variant = None if compact else WHITTLE_VARIANTS.get(code)
     ws = search_state(problem, belief, horizon, variant)
-    ix = new_index_state(model, 1 if greedy else settings.lookahead)
+    arms = arm_state(problem, belief, horizon) if compact else empty_arm_state(problem, horizon)
+    ix = _index_state_for(problem, model, 1 if greedy else settings.lookahead)
     off = new_trace(horizon, model.actions.shape[1])
-    meta = np.array([0, 0, code, int(greedy), int(variant is not None)], dtype=np.int64)
-    capacity = min(settings.max_nodes, FIRST_CAPACITY)
-    tr = _new_tree(max(capacity, 1), model.actions.shape[1], horizon, meta)
-    _start(tr, b, ws, ix, off, belief.x)
+    meta = np.array(
+        [0, 0, code, int(greedy), int(variant is not None), int(compact), 0, EXACT_H],
+        dtype=np.int64,
+    )
+    tr, capacity = _tree_for(problem, horizon, settings.max_nodes, meta)
+    _start(tr, b, ws, arms, ix, off, belief.x)
     trace = [(time.perf_counter() - start, *_status(tr))]
-    budget, reason = 8, _RUNNING
+    budget, reason = (8 if settings.time_limit is not None else 256), _RUNNING
     while True:
         before = time.perf_counter()
         done_before = trace[-1][4]
-        reason = _run(tr, b, ws, ix, off, budget, settings.gap, settings.relative_gap, capacity)
+        reason, *status = _run(
+            tr, b, ws, arms, ix, off, budget, settings.gap, settings.relative_gap, capacity
+        )
         now = time.perf_counter()
-        trace.append((now - start, *_status(tr)))
+        trace.append((now - start, *status))
         if reason == _FULL and capacity < settings.max_nodes:
             capacity = min(2 * capacity, settings.max_nodes)
             tr = _grow(tr, capacity)
+            _keep(problem, horizon, tr, capacity)
             continue
         if reason != _RUNNING:
             break
@@ -555,9 +722,13 @@ def search(
             break
         per = (now - before) / max(trace[-1][4] - done_before, 1)
         budget = max(1, min(int(_slice(now - start, settings.time_limit) / per), 1 << 20))
-    policy_j = int(_policy_choice(tr, b, ws, ix))
+        if settings.time_limit is None:
+            budget = max(budget, 4 * (trace[-1][4] - done_before))
+    policy_j = int(_policy_choice(tr, b, ws, arms, ix))
     seconds = time.perf_counter() - start
-    return _decision(Decision, tr, problem, belief, policy_j, seconds, reason, trace, tree)
+    d = _decision(Decision, tr, problem, belief, policy_j, seconds, reason, trace, tree)
+    d.stats["bound_trees"] = "compact (arms.py)" if compact else "whittle.py"
+    return d
 
 
 def _decision(
@@ -574,16 +745,17 @@ def _decision(
     """The answer (module docstring): the root action of largest L(root, a)."""
     f = dict(zip(TREE_FIELDS, _fields(tr), strict=True))
     actions = problem.action_set(belief.x)
-    expanded = {j: float(f["lq"][0, j]) for j in range(len(actions)) if f["child"][0, j, 0] != -1}
+    # L(root, a): expanded or solved root actions; the policy's action at L_pi otherwise
+    known = {j: float(q) for j, q in enumerate(f["lq"][0, : len(actions)]) if math.isfinite(q)}
     policy_value = float(f["policy"][0])
+    candidates = dict(known)
+    candidates.setdefault(policy_j, policy_value)
     best_j, best = -1, -math.inf
     for j in range(len(actions)):
-        value = max(expanded.get(j, -math.inf), policy_value if j == policy_j else -math.inf)
-        if value > best + TIE_TOLERANCE:
-            best_j, best = j, value
+        if candidates.get(j, -math.inf) > best + TIE_TOLERANCE:
+            best_j, best = j, candidates[j]
     lower, upper = float(f["lower"][0]), float(f["upper"][0])
-    q_values = {actions[j]: q for j, q in expanded.items()}
-    q_values.setdefault(actions[policy_j], policy_value)
+    q_values = {actions[j]: q for j, q in candidates.items()}
     return decision(
         action=actions[best_j],
         value=lower,
@@ -600,6 +772,7 @@ def _decision(
             "policy_action": actions[policy_j],
             "policy_value": policy_value,
             "upper_bounds": {a: float(f["uq"][0, j]) for j, a in enumerate(actions)},
+            "solved_action_nodes": int(f["meta"][M_SOLVED]),
             "root_bound": upper,
             "trace": [(float(t), float(lo), float(up), int(n)) for t, lo, up, n, _ in trace],
         },
@@ -646,7 +819,7 @@ def _graph(f: dict[str, np.ndarray], problem: FactoredProblem) -> nx.DiGraph:
                 "upper": float(f["uq"][n, j]),
                 "reward": float(f["r"][n, j]),
             }
-            if attrs["expanded"]:
+            if math.isfinite(f["lq"][n, j]):  # expanded, or solved (h <= EXACT_H)
                 attrs["lower"] = attrs["value"] = float(f["lq"][n, j])
             g.add_node(next_id, **attrs)
             g.add_edge(n, next_id)

@@ -82,6 +82,7 @@ from mabsense.fast.model.information import (
     root_belief,
     sensing_information,
 )
+from mabsense.fast.search.arms import ArmState, arm_row, arm_state, uses_compact_trees
 from mabsense.fast.search.bounds import BOUND_CODES, WHITTLE_VARIANTS, node_bounds
 from mabsense.fast.search.tree import (
     ACTION,
@@ -387,6 +388,24 @@ def _root_bounds(code: int, b: LazyBelief, ws: WhittleState, x: int, row: np.nda
 
 
 @njit(cache=True)
+def _root_arm_bounds(
+    b: LazyBelief, ws: WhittleState, arms: ArmState, x: int, row: np.ndarray
+) -> float:
+    """As :func:`_root_bounds` for ``whittle-k`` on the compact trees of fast/search/arms.py."""
+    n = b.n_actions[x]
+    for j in range(n):
+        s, r, found = memo_lookup(b, b.actions[x, j], 0)
+        if not found:
+            s, r = fill_memo(b, b.actions[x, j], 0)
+        row[0, j], row[1, j] = s, r
+    arm_row(arms, b, x, 0, row)
+    best = -np.inf
+    for j in range(n):
+        best = max(best, row[2, j])
+    return best
+
+
+@njit(cache=True)
 def _indices_computed(ix: IndexState) -> int:
     return ix.counts[0]
 
@@ -408,17 +427,24 @@ def root_upper_bound(
 
     U(b, a) = R(b, a) + gamma sum_z p(z | b, a) U_{T-1}(tau(b, a, z)) with U_{T-1} the
     bound ``bound`` (a name of :data:`VALID_BOUNDS`), so U = max_a U(b, a) >= V*.
-    Raises ValueError for a bound that is not valid, or arm trees too large for the
-    Lagrangian state (fast/search/whittle.py).
+    ``whittle-k`` is computed by fast/search/whittle.py, or on the compact trees of
+    fast/search/arms.py where whittle.py's would be large (``arms.uses_compact_trees``;
+    the same values).  Raises ValueError for a bound that is not valid, or, for
+    ``whittle``, arm trees too large for fast/search/whittle.py.
     """
     check_horizon(horizon)
     check_belief(problem, belief)
     code = valid_bound_code(bound)
     model = problem.search_model(horizon)
     b = root_belief(model, np.array(belief.p))
-    ws = search_state(problem, belief, horizon, WHITTLE_VARIANTS.get(code))
     row = np.zeros((5, model.actions.shape[1]))
-    upper = float(_root_bounds(code, b, ws, belief.x, row))
+    if uses_compact_trees(problem, horizon, code):
+        ws = search_state(problem, belief, horizon, None)
+        arms = arm_state(problem, belief, horizon)
+        upper = float(_root_arm_bounds(b, ws, arms, belief.x, row))
+    else:
+        ws = search_state(problem, belief, horizon, WHITTLE_VARIANTS.get(code))
+        upper = float(_root_bounds(code, b, ws, belief.x, row))
     actions = problem.action_set(belief.x)
     return upper, {a: float(row[2, j]) for j, a in enumerate(actions)}
 

@@ -1,0 +1,568 @@
+"""The k-step Lagrangian bound of fast/search/whittle.py on compact arm trees, at any grid size.
+
+Assumptions: a monitoring problem (fast/model/problem.py) with |Z| = 2; the lambda grid of
+fast/search/whittle.py (``LAMBDAS``, j * 3/4096, j = 0..1024).
+
+The bound is the ``whittle-k`` bound of fast/search/whittle.py and reference/whittle.py
+(eqs. L1-L2, valid by notes (i)-(iv) there): at a belief in cell x at depth d with
+t = T - d decisions left,
+
+    U_t(b) = min_j B_t(lambda_j),
+    B_t(lambda) = lambda sum_{k<t} gamma^k + sum_{c: dist(x, c) <= t} gamma^{e_c} W_c(lambda),
+
+e_c = max(dist(x, c) - 1, 0), W_c cell c's single-arm value over its t - e_c steps after
+e_c forced rests, a tie between sensing and resting going to more plays (the same
+recursion and tie rule as fast/search/whittle.py's ``_subtree_pass``, so the same
+numbers: tests/test_arms.py compares them).  What differs is the storage.
+fast/search/whittle.py allocates (3^T - 1) / 2 arm-tree nodes for every cell of the
+problem (M (3^T - 1) / 2 <= 4e6: 400 cells fit up to T = 8); here
+
+* only cells within distance T of the decision's cell x0 get a tree (the others are never
+  in range), and cell c's tree starts at depth first_c = max(dist(x0, c) - 1, 0), the first
+  step the agent can sense it (its rests before that only age its marginal: the tree's
+  root holds the lazy state (p_c, age first_c) of fast/model/belief.py), so it has
+  (3^(T - first_c) - 1) / 2 nodes;
+* in Case 1 (every r_c the identity) a rest leaves the marginal unchanged, so the rest
+  child is the same node with one step less: a tree has only the sensing branches
+  (2^(T - first_c) - 1 nodes) and one backward pass gives W_k at every node for every
+  k = 1..K steps left, with rest worth gamma W_{k-1} of the same node, exactly
+  ``_subtree_pass``'s recursion on the full tree.
+
+At 20 x 20 and T = 10 that is about 2.9e5 nodes in Case 2 and 1.7e4 in Case 1, instead of
+1.2e7.  A cell untouched since the root is at its tree root (Case 1) or at the node reached
+by rests (Case 2); a cell sensed on the path is at the node its observations lead to
+(:func:`sense_arm`, which the search calls where it touches the lazy belief).
+Values (W, N) of (node, steps, j) are cached in a direct-mapped table stamped per
+decision; the sum over the untouched cells in range of (x, t) is cached per j too
+(``agg``), so a belief pays for the cells its path changed only.  The minimum over j
+searches the sign change of the subgradient (B is convex; gallop from a warm start,
+then bisect) and returns min(B(j - 1), B(j)), as fast/search/whittle.py's ``_minimum``.
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numba import njit, types
+from numba.experimental import structref
+
+from mabsense.fast.model.belief import (
+    LazyBelief,
+    _likelihoods,
+    _posterior,
+    likelihoods,
+    posterior,
+    predicted_sensed,
+    touch,
+    untouch,
+)
+from mabsense.fast.model.information import TIE_TOLERANCE, sensing_information
+from mabsense.fast.search.whittle import LAMBDAS
+
+if TYPE_CHECKING:
+    from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
+
+__all__ = [
+    "ArmState",
+    "arm_bound",
+    "arm_row",
+    "arm_state",
+    "arm_tree_nodes",
+    "empty_arm_state",
+    "reset_arm",
+    "restore_arm",
+    "sense_arm",
+    "uses_compact_trees",
+]
+
+#: Size (nodes) of fast/search/whittle.py's arm trees, M (3^T - 1) / 2, above which the
+#: planners of issue 13 compute ``whittle-k`` here instead (the same values; whittle.py
+#: refuses above 4e6, and allocates them all).
+COMPACT_ABOVE = 1_000_000
+#: Children columns: rest, z = 0, z = 1 (-1: none).
+CH_REST = 0
+#: Log2 of the entries of the (node, steps, j) and (x, t, j) caches.
+CACHE_BITS = 18
+#: Slots of ``meta``: decision stamp, touched rows listed.
+M_DECISION, M_TOUCHED = 0, 1
+
+ARM_FIELDS = (
+    "horizon",
+    "gamma",
+    "stationary",
+    "lam",
+    "total",
+    "gpow",
+    "dist",
+    "reach_list",
+    "reach_size",
+    "q_minus",
+    "q_plus",
+    "noise_minus",
+    "noise_plus",
+    "sensed",
+    "rest_power",
+    "depth",
+    "reward",
+    "eta",
+    "child",
+    "end",
+    "cell_root",
+    "node",
+    "key",
+    "value",
+    "agg_key",
+    "agg_value",
+    "scratch",
+    "last_j",
+    "touched",
+    "stack_i",
+    "stack_f",
+    "meta",
+)
+
+
+@structref.register
+class ArmStateType(types.StructRef):
+    """The numba type of :class:`ArmState`."""
+
+    def preprocess_fields(self, fields: tuple) -> tuple:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class ArmState(structref.StructRefProxy):
+    """Compact arm trees and caches of the k-step Lagrangian bound (module docstring).
+
+    Model: ``horizon`` T, ``gamma``, ``stationary``, ``lam`` (the grid), ``total[t]`` =
+    sum_{k<t} gamma^k, ``gpow[e]`` = gamma^e, ``dist`` (graph distance, T + 1 beyond T),
+    the reach tables, noise and chains of the SearchModel.  Trees (preorder ids, children
+    after parents, subtree of n = [n, end[n])): ``depth``, ``reward`` R, ``eta`` p(z),
+    ``child`` (rest, z = 0, z = 1); ``cell_root[c]`` (-1: no tree), ``node[c]`` the node of
+    the cell's current version in a search.  Caches: ``key``/``value`` ((node, steps, j)
+    -> W, N) and ``agg_key``/``agg_value`` ((x, t, j) -> sums), keys tagged with the
+    decision stamp; ``scratch`` the backward pass; ``last_j[x, t]`` the warm starts;
+    ``touched`` (cell, node, depth D, e) of the belief being bounded; ``meta`` M_* slots.
+    """
+
+
+structref.define_proxy(ArmState, ArmStateType, list(ARM_FIELDS))
+
+
+def arm_tree_nodes(dist_from_x0: np.ndarray, horizon: int, stationary: bool) -> int:
+    """Nodes of the compact trees of the cells at these distances from x0 (module docstring)."""
+    total = 0
+    for dist in dist_from_x0:
+        if dist <= horizon:
+            steps = horizon - max(int(dist) - 1, 0)
+            total += (1 << steps) - 1 if stationary else (3**steps - 1) // 2
+    return total
+
+
+def _distances(problem: FactoredProblem, horizon: int) -> np.ndarray:
+    model = problem.search_model(horizon)
+    m = problem.cells
+    dist = np.full((m, m), horizon + 1, dtype=np.int64)
+    for n in range(horizon, -1, -1):
+        dist[model.reach[:m, n]] = n
+    return dist
+
+
+def _new_state(
+    problem: FactoredProblem, horizon: int, capacity: int, first_depth: int, cache_bits: int
+) -> ArmState:
+    """Room for ``capacity`` nodes, trees from depth ``first_depth`` on, 2^cache_bits entries."""
+    model = problem.search_model(horizon)
+    m = problem.cells
+    powers = problem.gamma ** np.arange(horizon + 1, dtype=np.float64)
+    total = np.concatenate(([0.0], np.cumsum(powers[:horizon])))
+    size = 1 << cache_bits
+    steps = horizon - max(first_depth, 0)
+    scratch_rows = (1 << steps) if problem.stationary else (3**steps - 1) // 2
+    columns = horizon + 1 if problem.stationary else 1
+    return ArmState(
+        horizon,
+        problem.gamma,
+        problem.stationary,
+        np.array(LAMBDAS),
+        total,
+        powers,
+        _distances(problem, horizon),
+        model.reach_list,
+        model.reach_size,
+        model.q_minus,
+        model.q_plus,
+        model.noise_minus,
+        model.noise_plus,
+        model.sensed,
+        model.rest_power,
+        np.zeros(capacity, dtype=np.int64),
+        np.zeros(capacity),
+        np.zeros((capacity, 2)),
+        np.full((capacity, 3), -1, dtype=np.int64),
+        np.zeros(capacity, dtype=np.int64),
+        np.full(m, -1, dtype=np.int64),
+        np.full(m, -1, dtype=np.int64),
+        np.full(size, -1, dtype=np.int64),
+        np.zeros((size, 2)),
+        np.full(size, -1, dtype=np.int64),
+        np.zeros((size, 2)),
+        np.zeros((max(scratch_rows, 1), columns, 2)),
+        np.full((m, horizon + 1), -1, dtype=np.int64),
+        np.zeros((horizon + 2, 4), dtype=np.int64),
+        np.zeros((2 * horizon + 2, 4), dtype=np.int64),
+        np.zeros(2 * horizon + 2),
+        np.zeros(2, dtype=np.int64),
+    )
+
+
+@njit(cache=True)
+def _grow(s: ArmState, c: int, p: float, first: int, start: int) -> int:
+    """Append cell c's tree from depth ``first`` with the lazy state (p, age first)."""
+    horizon, si, sf = s.horizon, s.stack_i, s.stack_f
+    w01, w11 = s.sensed[c, 0], s.sensed[c, 1]
+    qm, qp = s.q_minus, s.q_plus
+    top, n = 1, start
+    si[0, 0], si[0, 1], si[0, 2], si[0, 3] = -1, 0, first, first  # parent, column, age, depth
+    sf[0] = p
+    while top > 0:
+        top -= 1
+        parent, column, age, d = si[top, 0], si[top, 1], si[top, 2], si[top, 3]
+        q = sf[top]
+        if parent >= 0:
+            s.child[parent, column] = n
+        sv = predicted_sensed(q, s.rest_power[c, age, 0], s.rest_power[c, age, 1], w01, w11)
+        s.depth[n] = d
+        s.reward[n] = sensing_information(sv, qm, qp, s.noise_minus, s.noise_plus)
+        e0, e1 = _likelihoods(sv, qm, qp)
+        s.eta[n, 0], s.eta[n, 1] = e0, e1
+        s.child[n, 0], s.child[n, 1], s.child[n, 2] = -1, -1, -1
+        if d + 1 < horizon:
+            for z in (1, 0):  # popped z = 0 first
+                e = e0 if z == 0 else e1
+                if e > 0.0:
+                    si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, 1 + z, 0, d + 1
+                    sf[top] = _posterior(sv, z, e, qm, qp)
+                    top += 1
+            if not s.stationary:
+                si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, CH_REST, age + 1, d + 1
+                sf[top] = q
+                top += 1
+        n += 1
+    for i in range(n - 1, start - 1, -1):
+        last = i + 1
+        for k in range(3):
+            ch = s.child[i, k]
+            if ch >= 0 and s.end[ch] > last:
+                last = s.end[ch]
+        s.end[i] = last
+    return n
+
+
+@njit(cache=True)
+def _prepare(s: ArmState, p: np.ndarray, x0: int) -> None:
+    """Start a decision at marginals p in cell x0: new stamp, trees, warm starts."""
+    s.meta[M_DECISION] += 1
+    n = 0
+    for c in range(p.shape[0]):
+        s.cell_root[c], s.node[c] = -1, -1
+        if s.dist[x0, c] <= s.horizon:
+            first = max(s.dist[x0, c] - 1, 0)
+            s.cell_root[c] = s.node[c] = n
+            n = _grow(s, c, p[c], first, n)
+    s.last_j[:, :] = -1
+
+
+@njit(cache=True, inline="always")
+def _choose(sense_w: float, sense_n: float, rest_w: float, rest_n: float) -> tuple[float, float]:
+    """fast/search/whittle.py's ``_choose``: the better of sensing and resting, a tie within
+    TIE_TOLERANCE to more plays."""
+    near = (sense_w >= rest_w - TIE_TOLERANCE) & (sense_n >= rest_n)
+    take = (sense_w > rest_w + TIE_TOLERANCE) | near
+    return (sense_w if take else rest_w), (sense_n if take else rest_n)
+
+
+@njit(cache=True)
+def _pass(s: ArmState, n0: int, lam: float) -> None:
+    """Backward pass over n0's subtree at lambda into scratch[n - n0, k] = (W_k, N_k).
+
+    Case 2: k = T - depth only (every node is full: the rest child carries the aging).
+    Case 1: every k = 1..T - depth, resting worth gamma (W_{k-1}, N_{k-1}) of the same node.
+    """
+    gamma, sc, horizon, one = s.gamma, s.scratch, s.horizon, not s.stationary
+    for n in range(s.end[n0] - 1, n0 - 1, -1):
+        i, left = n - n0, horizon - s.depth[n]
+        for k in range(left if one else 1, left + 1):
+            col, below = (0, 0) if one else (k, k - 1)
+            acc_w, acc_n, rw, rn = 0.0, 0.0, 0.0, 0.0
+            if k > 1:
+                for z in range(2):
+                    ch = s.child[n, 1 + z]
+                    if ch >= 0:
+                        acc_w += s.eta[n, z] * sc[ch - n0, below, 0]
+                        acc_n += s.eta[n, z] * sc[ch - n0, below, 1]
+                rest = s.child[n, CH_REST] - n0 if one else i  # Case 1: the same node
+                rw, rn = gamma * sc[rest, below, 0], gamma * sc[rest, below, 1]
+            w, nn = _choose(s.reward[n] - lam + acc_w * gamma, 1.0 + acc_n * gamma, rw, rn)
+            sc[i, col, 0], sc[i, col, 1] = w, nn
+
+
+@njit(cache=True, inline="always")
+def _slot(key: int, size: int) -> int:
+    """The cache entry of ``key`` (a multiplicative hash; ``size`` a power of 2)."""
+    return ((key * 0x9E3779B97F4A7C1) >> 17) & (size - 1)
+
+
+@njit(cache=True, inline="always")
+def _value_key(s: ArmState, node: int, steps: int, j: int) -> int:
+    return ((s.meta[M_DECISION] * s.depth.shape[0] + node) * (s.horizon + 1) + steps) * 1025 + j
+
+
+@njit(cache=True)
+def _arm_value(s: ArmState, node: int, steps: int, j: int) -> tuple[float, float]:
+    """(W, N) of the arm at ``node`` with ``steps`` left at lambda_j (cached; a Case 1 pass
+    stores every number of steps it computed)."""
+    key = _value_key(s, node, steps, j)
+    h = _slot(key, s.key.shape[0])
+    if s.key[h] == key:
+        return s.value[h, 0], s.value[h, 1]
+    _pass(s, node, s.lam[j])
+    if s.stationary:
+        for k in range(1, s.horizon - s.depth[node] + 1):
+            kk = _value_key(s, node, k, j)
+            hk = _slot(kk, s.key.shape[0])
+            s.key[hk], s.value[hk, 0], s.value[hk, 1] = kk, s.scratch[0, k, 0], s.scratch[0, k, 1]
+        return s.scratch[0, steps, 0], s.scratch[0, steps, 1]
+    w, n = s.scratch[0, 0, 0], s.scratch[0, 0, 1]
+    s.key[h], s.value[h, 0], s.value[h, 1] = key, w, n
+    return w, n
+
+
+@njit(cache=True, inline="always")
+def _node_at(s: ArmState, node: int, depth: int) -> int:
+    """The node of the same version at ``depth`` (Case 2: follow rests; Case 1: itself)."""
+    if s.stationary:
+        return node
+    while s.depth[node] < depth:
+        node = s.child[node, CH_REST]
+    return node
+
+
+@njit(cache=True)
+def _agg(s: ArmState, x: int, t: int, j: int) -> tuple[float, float]:
+    """sum over the cells in range of (x, t) of gamma^{e_c} (W_c, N_c) at their root versions."""
+    d = s.horizon - t
+    key = ((s.meta[M_DECISION] * (s.dist.shape[0]) + x) * (s.horizon + 1) + t) * 1025 + j
+    h = _slot(key, s.agg_key.shape[0])
+    if s.agg_key[h] == key:
+        return s.agg_value[h, 0], s.agg_value[h, 1]
+    w, n = 0.0, 0.0
+    for i in range(s.reach_size[x, t]):
+        c = s.reach_list[x, t, i]
+        e = max(s.dist[x, c] - 1, 0)
+        cw, cn = _arm_value(s, _node_at(s, s.cell_root[c], d + e), t - e, j)
+        w += s.gpow[e] * cw
+        n += s.gpow[e] * cn
+    s.agg_key[h], s.agg_value[h, 0], s.agg_value[h, 1] = key, w, n
+    return w, n
+
+
+@njit(cache=True)
+def _list_touched(s: ArmState, b: LazyBelief, x: int, d: int, t: int) -> None:
+    """``touched`` = the cells changed on b's path that are in range of (x, t)."""
+    count = 0
+    for k in range(b.meta[0]):
+        c = b.path[k]
+        if b.t[c] != k + 1 or s.dist[x, c] > t:
+            continue
+        e = max(s.dist[x, c] - 1, 0)
+        s.touched[count, 0], s.touched[count, 1] = c, _node_at(s, s.node[c], d + e)
+        s.touched[count, 2], s.touched[count, 3] = d + e, e
+        count += 1
+    s.meta[M_TOUCHED] = count
+
+
+@njit(cache=True)
+def _point(s: ArmState, x: int, t: int, j: int) -> tuple[float, float]:
+    """(B_t(lambda_j), its subgradient) at the belief of ``touched`` in cell x, t left."""
+    w, n = _agg(s, x, t, j)
+    value, slope = s.lam[j] * s.total[t] + w, s.total[t] - n
+    for i in range(s.meta[M_TOUCHED]):
+        c, node, dd, e = s.touched[i, 0], s.touched[i, 1], s.touched[i, 2], s.touched[i, 3]
+        cw, cn = _arm_value(s, node, t - e, j)
+        rw, rn = _arm_value(s, _node_at(s, s.cell_root[c], dd), t - e, j)
+        value += s.gpow[e] * (cw - rw)
+        slope -= s.gpow[e] * (cn - rn)
+    return value, slope
+
+
+@njit(cache=True)
+def _minimum(s: ArmState, x: int, t: int, start: int) -> tuple[float, int]:
+    """(min_j B_t(lambda_j), j): the first j with subgradient > TIE_TOLERANCE, bracketed
+    by galloping from ``start`` and bisection; min(B(j - 1), B(j)) (B(0) at j = 0)."""
+    top = s.lam.shape[0] - 1
+    v, sl = _point(s, x, t, start)
+    if sl > TIE_TOLERANCE:
+        hi, v_hi, step = start, v, 1
+        while True:
+            if hi == 0:
+                return v_hi, 0
+            lo = max(hi - step, 0)
+            v_lo, s_lo = _point(s, x, t, lo)
+            if not s_lo > TIE_TOLERANCE:
+                break
+            hi, v_hi, step = lo, v_lo, 2 * step
+    else:
+        lo, v_lo, step = start, v, 1
+        while True:
+            if lo == top:
+                return v_lo, top
+            hi = min(lo + step, top)
+            v_hi, s_hi = _point(s, x, t, hi)
+            if s_hi > TIE_TOLERANCE:
+                break
+            lo, v_lo, step = hi, v_hi, 2 * step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        v, sl = _point(s, x, t, mid)
+        if sl > TIE_TOLERANCE:
+            hi, v_hi = mid, v
+        else:
+            lo, v_lo = mid, v
+    if v_lo <= v_hi:
+        return v_lo, lo
+    return v_hi, hi
+
+
+@njit(cache=True)
+def _guess(s: ArmState, x: int, d: int, t: int) -> int:
+    """A warm start: the grid point below the t-th largest first-sensing reward R_c (at
+    depth d + e_c) of the cells in range (fast/search/whittle.py's ``_guess``)."""
+    top = s.stack_f  # the t largest rewards, decreasing
+    for k in range(t):
+        top[k] = -1.0
+    for i in range(s.reach_size[x, t]):
+        c = s.reach_list[x, t, i]
+        e = max(s.dist[x, c] - 1, 0)
+        r = s.reward[_node_at(s, s.node[c], d + e)]
+        k = t - 1
+        if r > top[k]:
+            while k > 0 and top[k - 1] < r:
+                top[k] = top[k - 1]
+                k -= 1
+            top[k] = r
+    return min(max(int(max(top[t - 1], 0.0) / s.lam[1]), 0), s.lam.shape[0] - 1)
+
+
+@njit(cache=True)
+def belief_bound(s: ArmState, b: LazyBelief, x: int, d: int) -> float:
+    """U_t(b) (module docstring) at the lazy belief b in cell x at depth d, t = T - d >= 1."""
+    t = s.horizon - d
+    _list_touched(s, b, x, d, t)
+    start = s.last_j[x, t]
+    if start < 0:
+        start = _guess(s, x, d, t)
+    value, j = _minimum(s, x, t, start)
+    s.last_j[x, t] = j
+    return value
+
+
+@njit(cache=True)
+def sense_arm(s: ArmState, a: int, d: int, z: int) -> int:
+    """Move cell a's node to its posterior after sensing at depth d and seeing z; returns
+    the old node (for :func:`restore_arm`)."""
+    old = s.node[a]
+    s.node[a] = s.child[_node_at(s, old, d), 1 + z]
+    return old
+
+
+@njit(cache=True)
+def restore_arm(s: ArmState, a: int, old: int) -> None:
+    """Undo :func:`sense_arm`."""
+    s.node[a] = old
+
+
+@njit(cache=True)
+def reset_arm(s: ArmState, c: int) -> None:
+    """Cell c back to its root version."""
+    s.node[c] = s.cell_root[c]
+
+
+_STATES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def arm_state(problem: FactoredProblem, belief: Belief, horizon: int) -> ArmState:
+    """The state of one decision at ``belief`` (depth 0) for ``horizon`` decisions.
+
+    Reuses the problem's state for ``horizon`` when its trees are large enough (caches are
+    stamped per decision, so nothing is cleared).
+    """
+    dist = _distances(problem, horizon)[belief.x]
+    needed = arm_tree_nodes(dist, horizon, problem.stationary)
+    states = _STATES.setdefault(problem, {})
+    s = states.get(horizon)
+    if s is None or _capacity(s) < needed:
+        s = states[horizon] = _new_state(problem, horizon, max(needed, 1), 0, CACHE_BITS)
+    _prepare(s, np.ascontiguousarray(belief.p, dtype=np.float64), belief.x)
+    return s
+
+
+def empty_arm_state(problem: FactoredProblem, horizon: int) -> ArmState:
+    """A state with no trees (for searches that use another bound)."""
+    states = _STATES.setdefault(problem, {})
+    key = ("empty", horizon)
+    if key not in states:
+        states[key] = _new_state(problem, horizon, 1, horizon, 0)
+    return states[key]
+
+
+@njit(cache=True)
+def _capacity(s: ArmState) -> int:
+    return s.depth.shape[0]
+
+
+@njit(cache=True)
+def _root_bound(s: ArmState, b: LazyBelief, x: int) -> float:
+    return belief_bound(s, b, x, 0)
+
+
+def arm_bound(problem: FactoredProblem, belief: Belief, horizon: int) -> float:
+    """U_T(b) of the k-step Lagrangian bound at ``belief`` (tests; module docstring)."""
+    from mabsense.fast.model.information import root_belief
+
+    s = arm_state(problem, belief, horizon)
+    b = root_belief(problem.search_model(horizon), np.array(belief.p))
+    return float(_root_bound(s, b, belief.x))
+
+
+@njit(cache=True)
+def arm_row(s: ArmState, b: LazyBelief, x: int, d: int, row: np.ndarray) -> None:
+    """row[2, j] = U(b, a_j) = R(b, a_j) + gamma sum_z p(z | b, a_j) U_{t-1}(tau(b, a_j, z)),
+    t = T - d decisions left at the lazy belief b in cell x (U = R at t = 1); row[0] and
+    row[1] hold s and R of A(x), as for ``node_bounds`` (fast/search/bounds.py)."""
+    for j in range(b.n_actions[x]):
+        if d + 1 >= s.horizon:
+            row[2, j] = row[1, j]
+            continue
+        a, sv = b.actions[x, j], row[0, j]
+        pz0, pz1 = likelihoods(b, sv)
+        future = 0.0
+        for z in range(2):
+            eta = pz0 if z == 0 else pz1
+            if eta > 0.0:
+                old = touch(b, a, posterior(b, sv, z, eta), d + 1)
+                saved = sense_arm(s, a, d, z)
+                future += eta * belief_bound(s, b, a, d + 1)
+                restore_arm(s, a, saved)
+                untouch(b, a, old)
+        row[2, j] = row[1, j] + b.gamma * future
+
+
+def uses_compact_trees(problem: FactoredProblem, horizon: int, code: int) -> bool:
+    """Whether ``whittle-k`` (code ``code``) is computed on these compact trees: when the arm
+    trees of fast/search/whittle.py would exceed COMPACT_ABOVE nodes."""
+    from mabsense.fast.search.bounds import BOUND_WHITTLE_K
+
+    return code == BOUND_WHITTLE_K and problem.cells * (3**horizon - 1) // 2 + 1 > COMPACT_ABOVE
