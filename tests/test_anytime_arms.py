@@ -62,29 +62,28 @@ def test_valid_where_the_greedy_bounds_fail(path: Path) -> None:
 
 
 @pytest.mark.parametrize("case", ["1", "2-medium"])
-def test_compact_search_equals_whittle_search(case: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_compact_search_equals_whittle_search(case: str) -> None:
     problem = grid_problem(2, case)
     points = random_beliefs(problem, 3, np.random.default_rng(4))
-    for horizon in (4, 5):
-        assert not arms.uses_compact_trees(problem, horizon, BOUND_WHITTLE_K)
-    plain = [
-        (plan(Anytime(max_nodes=60), problem, b, 5), root_upper_bound(problem, b, 5))
-        for b in points
-    ]
-    monkeypatch.setattr(arms, "COMPACT_ABOVE", 0)
-    assert arms.uses_compact_trees(problem, 5, BOUND_WHITTLE_K)
-    for b, (d, (upper, per_action)) in zip(points, plain, strict=True):
-        c = plan(Anytime(max_nodes=60), problem, b, 5)
-        assert c.stats["bound_trees"].startswith("compact")
+    assert not arms.uses_compact_trees(problem, 5, BOUND_WHITTLE_K)  # "auto" at 6 x 6, T = 5
+    assert arms.uses_compact_trees(problem, 5, BOUND_WHITTLE_K, "compact")
+    for b in points:
+        d = plan(Anytime(max_nodes=60), problem, b, 5)
+        c = plan(Anytime(max_nodes=60, trees="compact"), problem, b, 5)
+        assert (d.stats["bound_trees"], c.stats["bound_trees"]) == (
+            "whittle.py",
+            "compact (arms.py)",
+        )
         assert (c.action, c.belief_nodes) == (d.action, d.belief_nodes)
         assert c.stats["lower"] == pytest.approx(d.stats["lower"], abs=1e-12)
         assert c.stats["upper"] == pytest.approx(d.stats["upper"], abs=1e-10)
-        c_upper, c_per_action = root_upper_bound(problem, b, 5)
+        upper, per_action = root_upper_bound(problem, b, 5)
+        c_upper, c_per_action = root_upper_bound(problem, b, 5, trees="compact")
         assert c_upper == pytest.approx(upper, abs=1e-10)
         for a, u in per_action.items():
             assert c_per_action[a] == pytest.approx(u, abs=1e-10)
         optimum = plan(Exhaustive(), problem, b, 4)
-        exact = plan(Anytime(), problem, b, 4)
+        exact = plan(Anytime(trees="compact"), problem, b, 4)
         assert exact.value == pytest.approx(optimum.value, abs=TOL)
         assert optimum.q_values[exact.action] >= optimum.value - TOL
 
@@ -98,6 +97,13 @@ def test_large_grids(case: str) -> None:
     dist = np.array([abs(b.x // 20 - c // 20) + abs(b.x % 20 - c % 20) for c in range(400)])
     assert arms.arm_tree_nodes(dist, horizon, problem.stationary) < 400_000
     d = plan(Anytime(max_nodes=200), problem, b, horizon)
-    assert d.stats["bound_trees"].startswith("compact")
+    assert d.stats["bound_trees"] == "compact (arms.py)"
     assert greedy_value(problem, b, horizon) <= d.stats["lower"] <= d.stats["upper"]
     assert d.stats["upper"] <= root_upper_bound(problem, b, horizon)[0] + TOL
+
+
+def test_bad_trees() -> None:
+    with pytest.raises(ValueError, match="trees"):
+        Anytime(trees="dense")
+    with pytest.raises(ValueError, match="trees"):
+        Anytime(bound="whittle", trees="compact")

@@ -48,7 +48,7 @@ def test_index_json(capsys: pytest.CaptureFixture) -> None:
     out = plan_json(capsys, "-T", "3", "--planner", "index", "--lookahead", "2")
     v_star = float(solve(load(EXAMPLE).to_momdp(), None, 3).value)
     assert out["lower"] == out["value"] <= v_star + 1e-9 <= out["upper"] + 2e-9
-    assert out["settings"] == {"lookahead": 2, "bound": "whittle-k"}
+    assert out["settings"] == {"lookahead": 2, "bound": "whittle-k", "trees": "auto"}
 
 
 def test_tree_and_trace(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -179,7 +179,12 @@ def test_tree_is_the_policy_tree() -> None:
 
 @pytest.mark.parametrize(
     ("kwargs", "field"),
-    [({"lookahead": 0}, "lookahead"), ({"lookahead": 13}, "lookahead"), ({"bound": "pu"}, "bound")],
+    [
+        ({"lookahead": 0}, "lookahead"),
+        ({"lookahead": 13}, "lookahead"),
+        ({"bound": "pu"}, "bound"),
+        ({"trees": "compact", "bound": "whittle"}, "trees"),
+    ],
 )
 def test_bad_settings(kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):

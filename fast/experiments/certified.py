@@ -11,10 +11,12 @@ on the same beliefs, Python's garbage collector off in the timed loops):
   each), exhaustive search, RTBSS (whittle-k) and the anytime planner to a gap of 1e-9
   (greedy and index default policies): mean and median ms per decision, the ratio of
   RTBSS's mean time to the anytime planner's (target >= 1), action nodes, and how often
-  the value is V*.  Then, side by side at equal time in Case 1: POMCP with 10^2, 10^3,
-  10^4 simulations and the anytime planner with ``time_limit`` = that POMCP run's own
-  time, both judged by exhaustive search's Q* (agreement = Q*(b, a) >= V* - 1e-9, loss
-  V* - Q*(b, a)), with the anytime planner's certified gap at the stop.
+  the value is V*.  Then, side by side at equal time in Case 1: POMCP with 10^2 .. 10^5
+  simulations and the anytime planner with ``time_limit`` = that POMCP run's own time,
+  both judged by exhaustive search's Q* (agreement = Q*(b, a) >= V* - 1e-9, loss
+  V* - Q*(b, a)), with the anytime planner's certified gap at the stop.  The anytime
+  planner cannot stop before its root is evaluated (about half a millisecond at T = 6),
+  so at the smallest budgets its median time exceeds POMCP's: both medians are shown.
 * ``certified``: the anytime planner with ``time_limit`` = 1 s at T = 10 on the 6 x 6 and
   20 x 20 grids, Case 1 and Case 2 medium, N beliefs each: the distribution of
   (U - L) / U at the stop (min, 10%, median, 90%, max), the share at most 2% (target
@@ -55,6 +57,8 @@ __all__ = ["bench_anytime", "bench_certified", "bench_index", "grid_problem"]
 Row = dict[str, object]
 #: Agreement with the optimum (as the experiments' reports).
 AGREE_TOL = 1e-9
+#: POMCP's simulations in the equal-time comparison.
+POMCP_BUDGETS = (100, 1000, 10_000, 100_000)
 #: The relative gap target of ``certified`` and its time budget per decision.
 CERTIFIED_GAP, CERTIFIED_SECONDS = 0.02, 1.0
 
@@ -139,7 +143,7 @@ def bench_equal_time(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> lis
     points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 2))
     rows: list[Row] = []
     optimum = [plan(Exhaustive(), problem, b, horizon) for b in points]
-    for sims in (100, 1000, 10_000):
+    for sims in POMCP_BUDGETS:
         pomcp, anytime = _equal_time(problem, points, horizon, sims, seed)
         for name, decisions in (("POMCP", pomcp), ("anytime", anytime)):
             losses = [

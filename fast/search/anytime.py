@@ -90,7 +90,7 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -105,6 +105,7 @@ from mabsense.fast.search.arms import (
     ArmState,
     arm_row,
     arm_state,
+    check_trees,
     empty_arm_state,
     reset_arm,
     restore_arm,
@@ -173,6 +174,9 @@ class Anytime:
         time_limit: stop after this many seconds, default None (no limit; > 0).
         max_nodes: stop before the tree could exceed this many belief nodes, default
             500000 (>= 1; about 330 bytes each).
+        trees: where ``whittle-k`` is computed, default ``"auto"`` (fast/search/arms.py's
+            compact trees when fast/search/whittle.py's would exceed 1e6 nodes), or
+            ``"whittle"``, ``"compact"`` (the same values either way).
     """
 
     bound: str = "whittle-k"
@@ -182,9 +186,11 @@ class Anytime:
     relative_gap: float = 0.0
     time_limit: float | None = None
     max_nodes: int = 500_000
+    trees: str = "auto"
 
     def __post_init__(self) -> None:
         valid_bound_code(self.bound)
+        check_trees(self.trees, self.bound)
         if self.policy not in POLICIES:
             raise ValueError(f"policy: expected one of {list(POLICIES)}, got {self.policy!r}")
         check_lookahead(self.lookahead)
@@ -206,6 +212,14 @@ class Anytime:
         self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
     ) -> Decision:
         return search(self, problem, belief, horizon, tree)
+
+    @property
+    def _warm_extra(self) -> tuple[Anytime, ...]:
+        """Settings whose kernels ``warm_up`` also compiles: the compact trees, which the
+        warm-up's small problem would not reach in ``"auto"``."""
+        if self.bound == "whittle-k" and self.trees == "auto":
+            return (replace(self, trees="compact", time_limit=None, max_nodes=50),)
+        return ()
 
 
 # -- the tree (numba) -------------------------------------------------------------------
@@ -688,8 +702,9 @@ def search(
     greedy = settings.policy == "greedy"
     model = problem.search_model(horizon)
     b = root_belief(model, np.array(belief.p))
-    compact = uses_compact_trees(problem, horizon, code)
-    variant = None if compact else WHITTLE_VARIANTS.get(code)
+    bounded = horizon > EXACT_H  # else the root is solved at once and needs no bound
+    compact = bounded and uses_compact_trees(problem, horizon, code, settings.trees)
+    variant = WHITTLE_VARIANTS.get(code) if bounded and not compact else None
     ws = search_state(problem, belief, horizon, variant)
     arms = arm_state(problem, belief, horizon) if compact else empty_arm_state(problem, horizon)
     ix = _index_state_for(problem, model, 1 if greedy else settings.lookahead)
@@ -728,6 +743,8 @@ def search(
     seconds = time.perf_counter() - start
     d = _decision(Decision, tr, problem, belief, policy_j, seconds, reason, trace, tree)
     d.stats["bound_trees"] = "compact (arms.py)" if compact else "whittle.py"
+    if not bounded:
+        d.stats["bound_trees"] = "none (solved at the root)"
     return d
 
 

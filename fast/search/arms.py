@@ -71,6 +71,7 @@ __all__ = [
     "arm_row",
     "arm_state",
     "arm_tree_nodes",
+    "check_trees",
     "empty_arm_state",
     "reset_arm",
     "restore_arm",
@@ -82,6 +83,9 @@ __all__ = [
 #: planners of issue 13 compute ``whittle-k`` here instead (the same values; whittle.py
 #: refuses above 4e6, and allocates them all).
 COMPACT_ABOVE = 1_000_000
+#: Where the planners of issue 13 compute ``whittle-k``: "auto" (here above COMPACT_ABOVE),
+#: "whittle" (fast/search/whittle.py) or "compact" (here).
+TREES = ("auto", "whittle", "compact")
 #: Children columns: rest, z = 0, z = 1 (-1: none).
 CH_REST = 0
 #: Log2 of the entries of the (node, steps, j) and (x, t, j) caches.
@@ -560,9 +564,23 @@ def arm_row(s: ArmState, b: LazyBelief, x: int, d: int, row: np.ndarray) -> None
         row[2, j] = row[1, j] + b.gamma * future
 
 
-def uses_compact_trees(problem: FactoredProblem, horizon: int, code: int) -> bool:
-    """Whether ``whittle-k`` (code ``code``) is computed on these compact trees: when the arm
-    trees of fast/search/whittle.py would exceed COMPACT_ABOVE nodes."""
+def check_trees(trees: object, bound: str) -> str:
+    """``trees`` must be one of TREES, and ``"compact"`` needs the ``whittle-k`` bound."""
+    if trees not in TREES:
+        raise ValueError(f"trees: expected one of {list(TREES)}, got {trees!r}")
+    if trees == "compact" and bound != "whittle-k":
+        raise ValueError(f"trees: 'compact' computes the whittle-k bound, not {bound!r}")
+    return str(trees)
+
+
+def uses_compact_trees(
+    problem: FactoredProblem, horizon: int, code: int, trees: str = "auto"
+) -> bool:
+    """Whether ``whittle-k`` (code ``code``) is computed on these compact trees: always for
+    ``trees="compact"``, never for ``"whittle"``, and for ``"auto"`` when the arm trees of
+    fast/search/whittle.py would exceed COMPACT_ABOVE nodes."""
     from mabsense.fast.search.bounds import BOUND_WHITTLE_K
 
+    if trees != "auto":
+        return trees == "compact"
     return code == BOUND_WHITTLE_K and problem.cells * (3**horizon - 1) // 2 + 1 > COMPACT_ABOVE

@@ -57,7 +57,7 @@ cannot do.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -82,7 +82,13 @@ from mabsense.fast.model.information import (
     root_belief,
     sensing_information,
 )
-from mabsense.fast.search.arms import ArmState, arm_row, arm_state, uses_compact_trees
+from mabsense.fast.search.arms import (
+    ArmState,
+    arm_row,
+    arm_state,
+    check_trees,
+    uses_compact_trees,
+)
 from mabsense.fast.search.bounds import BOUND_CODES, WHITTLE_VARIANTS, node_bounds
 from mabsense.fast.search.tree import (
     ACTION,
@@ -421,24 +427,29 @@ def _set_value(tr: Trace, row: int, value: float, upper: float) -> None:
 
 
 def root_upper_bound(
-    problem: FactoredProblem, belief: Belief, horizon: int, bound: str = "whittle-k"
+    problem: FactoredProblem,
+    belief: Belief,
+    horizon: int,
+    bound: str = "whittle-k",
+    trees: str = "auto",
 ) -> tuple[float, dict[int, float]]:
     """A valid upper bound U >= V*_T(b) and the action bounds {a: U(b, a) >= Q*(b, a)}.
 
     U(b, a) = R(b, a) + gamma sum_z p(z | b, a) U_{T-1}(tau(b, a, z)) with U_{T-1} the
     bound ``bound`` (a name of :data:`VALID_BOUNDS`), so U = max_a U(b, a) >= V*.
     ``whittle-k`` is computed by fast/search/whittle.py, or on the compact trees of
-    fast/search/arms.py where whittle.py's would be large (``arms.uses_compact_trees``;
-    the same values).  Raises ValueError for a bound that is not valid, or, for
-    ``whittle``, arm trees too large for fast/search/whittle.py.
+    fast/search/arms.py (``trees``: "auto" where whittle.py's would be large,
+    ``arms.uses_compact_trees``; the same values).  Raises ValueError for a bound that
+    is not valid, or, for ``whittle``, arm trees too large for fast/search/whittle.py.
     """
     check_horizon(horizon)
     check_belief(problem, belief)
     code = valid_bound_code(bound)
+    check_trees(trees, bound)
     model = problem.search_model(horizon)
     b = root_belief(model, np.array(belief.p))
     row = np.zeros((5, model.actions.shape[1]))
-    if uses_compact_trees(problem, horizon, code):
+    if uses_compact_trees(problem, horizon, code, trees):
         ws = search_state(problem, belief, horizon, None)
         arms = arm_state(problem, belief, horizon)
         upper = float(_root_arm_bounds(b, ws, arms, belief.x, row))
@@ -492,14 +503,24 @@ class Index:
             its single-cell problem; 1 is the greedy policy.
         bound: the valid upper bound of the certificate, default ``"whittle-k"`` (a name of
             :data:`VALID_BOUNDS`).
+        trees: where ``whittle-k`` is computed, default ``"auto"`` (as ``Anytime.trees``).
     """
 
     lookahead: int = 4
     bound: str = "whittle-k"
+    trees: str = "auto"
 
     def __post_init__(self) -> None:
         check_lookahead(self.lookahead)
         valid_bound_code(self.bound)
+        check_trees(self.trees, self.bound)
+
+    @property
+    def _warm_extra(self) -> tuple[Index, ...]:
+        """Settings whose kernels ``warm_up`` also compiles (the compact trees)."""
+        if self.bound == "whittle-k" and self.trees == "auto":
+            return (replace(self, trees="compact"),)
+        return ()
 
     def _search(
         self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
@@ -514,7 +535,7 @@ class Index:
         value = float(policy_value(b, ix, tr, belief.x, 0, -1))
         action = problem.action_set(belief.x)[int(index_choice(b, ix, belief.x, 0))]
         policy_seconds = time.perf_counter() - start
-        upper, action_bounds = root_upper_bound(problem, belief, horizon, self.bound)
+        upper, action_bounds = root_upper_bound(problem, belief, horizon, self.bound, self.trees)
         seconds = time.perf_counter() - start
         graph = None
         if tree:

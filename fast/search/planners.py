@@ -296,6 +296,8 @@ def warm_up(settings: Planner | None = None) -> float:
     for s in _every_planner() if settings is None else (settings,):
         plan(s, problem, None, 2, rng=rng, tree=True)
         plan(s, problem, None, 4, rng=rng)
+        for extra in getattr(s, "_warm_extra", ()):  # kernels the small problem misses
+            plan(extra, problem, None, 4, rng=rng)
     if settings is None:
         b = initial_belief(problem)
         greedy_value(problem, b, 2)
