@@ -70,6 +70,8 @@ PLANNERS: dict[str, Callable[[float], Planner]] = {
 }
 #: Planners whose every answer is exact (V* and an optimal action).
 EXACT = ("exhaustive", "rtbss whittle", "rtbss whittle-k")
+#: The figures, relative to the report's folder.
+TIME_FIGURE, NODES_FIGURE = "figures/scaling_time.png", "figures/scaling_nodes.png"
 #: Growth per step assumed before two horizons were measured.
 FIRST_GROWTH = 10.0
 #: Shortest median time that enters the fitted growth rate (seconds).
@@ -216,6 +218,15 @@ def largest_exact(name: str, cells: dict[int, Cell], within: float = 1.0) -> int
     return best
 
 
+def _largest_text(name: str, cells: dict[int, Cell], last: int) -> str:
+    if name not in (*EXACT, "anytime gap 0"):
+        return "n/a (not exact)"
+    exact = largest_exact(name, cells)
+    if exact is None:
+        return "none"
+    return f">= {exact} (the largest measured)" if exact == last else str(exact)
+
+
 def _figure(
     results: dict[int, dict[str, dict[int, Cell]]],
     value: Callable[[Cell], float],
@@ -272,24 +283,27 @@ def _notes(planners: dict[str, dict[int, Cell]]) -> list[str]:
 
 
 def write_scaling_report(
-    folder: str | Path, *, full: bool, seed: int = 2015, command: str = ""
+    folder: str | Path,
+    *,
+    full: bool,
+    seed: int = 2015,
+    command: str = "",
+    plan_: ScalingPlan | None = None,
 ) -> Path:
-    """Measure (module docstring) and write ``folder``/scaling.md with its two figures."""
+    """Measure (module docstring) and write ``folder``/scaling.md and its two figures
+    (``folder``/figures/scaling_time.png, scaling_nodes.png)."""
     from mabsense.reference.theory.report import git_revision
 
-    plan_ = ScalingPlan.make(full, seed)
+    plan_ = plan_ or ScalingPlan.make(full, seed)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     start = time.perf_counter()
     results = measure(plan_)
     seconds = time.perf_counter() - start
-    _figure(
-        results, lambda c: 1e3 * c.seconds, "median ms per decision", folder / "scaling_time.png"
-    )
-    _figure(
-        results, lambda c: c.nodes, "median belief nodes per decision", folder / "scaling_nodes.png"
-    )
+    (folder / "figures").mkdir(exist_ok=True)
+    _figure(results, lambda c: 1e3 * c.seconds, "median ms per decision", folder / TIME_FIGURE)
+    _figure(results, lambda c: c.nodes, "median belief nodes per decision", folder / NODES_FIGURE)
     grids = ", ".join(f"{s}x{s}" for s in plan_.grids)
     lines = [
         "# Scaling with the horizon: time and nodes per decision",
@@ -305,9 +319,9 @@ def write_scaling_report(
         "Cells: median wall time per decision and median belief nodes; for the anytime planner, "
         "how many decisions reached their gap (0, or 1% of U) within the budget.",
         "",
-        "![time](scaling_time.png)",
+        f"![time per decision]({TIME_FIGURE})",
         "",
-        "![nodes](scaling_nodes.png)",
+        f"![nodes per decision]({NODES_FIGURE})",
         "",
     ]
     summary = []
@@ -317,14 +331,13 @@ def write_scaling_report(
         for name, cells in planners.items():
             rate_t = growth_rate(cells, lambda c: c.seconds)
             rate_n = growth_rate(cells, lambda c: c.nodes)
-            exact = largest_exact(name, cells) if name in (*EXACT, "anytime gap 0") else None
             summary.append(
                 [
                     f"{size}x{size}",
                     name,
                     "-" if rate_t is None else f"{rate_t:.2f}",
                     "-" if rate_n is None else f"{rate_n:.2f}",
-                    "n/a (not exact)" if name not in (*EXACT, "anytime gap 0") else exact or "none",
+                    _largest_text(name, cells, plan_.horizons[-1]),
                 ]
             )
     lines += [
