@@ -124,7 +124,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from mabsense.fast.experiments.scaling import write_scaling_report  # issue 13
 
     command = portable_command("mabsense reproduce", args.argv)
-    print(f"wrote {write_scaling_report(folder, full=args.full, seed=args.seed, command=command)}")
+    revision = meta.get("revision")  # as the case reports: the revision the run started at
+    path = write_scaling_report(
+        folder, full=args.full, seed=args.seed, command=command, revision=revision
+    )
+    print(f"wrote {path}")
     return 0
 
 
