@@ -13,7 +13,7 @@ t = T - d decisions left,
 e_c = max(dist(x, c) - 1, 0), W_c cell c's single-arm value over its t - e_c steps after
 e_c forced rests, a tie between sensing and resting going to more plays (the same
 recursion and tie rule as fast/search/whittle.py's ``_subtree_pass``, so the same
-numbers: tests/test_arms.py compares them).  What differs is the storage.
+numbers: tests/test_anytime_arms.py compares them).  What differs is the storage.
 fast/search/whittle.py allocates (3^T - 1) / 2 arm-tree nodes for every cell of the
 problem (M (3^T - 1) / 2 <= 4e6: 400 cells fit up to T = 8); here
 
@@ -28,10 +28,11 @@ problem (M (3^T - 1) / 2 <= 4e6: 400 cells fit up to T = 8); here
   k = 1..K steps left, with rest worth gamma W_{k-1} of the same node, exactly
   ``_subtree_pass``'s recursion on the full tree.
 
-At 20 x 20 and T = 10 that is about 2.9e5 nodes in Case 2 and 1.7e4 in Case 1, instead of
-1.2e7.  A cell untouched since the root is at its tree root (Case 1) or at the node reached
-by rests (Case 2); a cell sensed on the path is at the node its observations lead to
-(:func:`sense_arm`, which the search calls where it touches the lazy belief).
+From the centre of the 20 x 20 grid at T = 10 that is 3.0e5 nodes in Case 2 and 1.7e4 in
+Case 1, instead of 1.2e7 (:func:`arm_tree_nodes`).  A cell untouched since the root is at
+its tree root (Case 1) or at the node reached by rests (Case 2); a cell sensed on the path
+is at the node its observations lead to (:func:`sense_arm`, which the search calls where it
+touches the lazy belief).
 Values (W, N) of (node, steps, j) are cached in a direct-mapped table stamped per
 decision; the sum over the untouched cells in range of (x, t) is cached per j too
 (``agg``), so a belief pays for the cells its path changed only.  The minimum over j
