@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 __all__ = ["PLANNERS", "register"]
 
 #: ``--planner`` / ``--compare`` names: the fast planners and the two baselines.
-PLANNERS = ("exhaustive", "rtbss", "pomcp", "greedy", "random")
+PLANNERS = ("exhaustive", "rtbss", "pomcp", "anytime", "index", "greedy", "random")
 #: The exit code after Ctrl-C (128 + SIGINT), the shell's convention.
 EXIT_INTERRUPTED = 130
 #: Refuse exhaustive search above this many belief nodes per decision (default).
@@ -52,7 +52,7 @@ def _names(args: argparse.Namespace) -> list[str]:
 def _settings(names: list[str], args: argparse.Namespace) -> list[object]:
     """The settings of each named planner, with the planner options applied."""
     from mabsense.fast.search.cli import DEFAULT_BOUND
-    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive
+    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Exhaustive, Index
     from mabsense.fast.simulate.baselines import Greedy, Random
 
     if args.bound is not None and "rtbss" not in names:
@@ -63,6 +63,8 @@ def _settings(names: list[str], args: argparse.Namespace) -> list[object]:
         "exhaustive": Exhaustive,
         "rtbss": lambda: RTBSS(bound=args.bound or DEFAULT_BOUND),
         "pomcp": lambda: POMCP(simulations=args.sims or 1000, rollout=args.rollout or "random"),
+        "anytime": Anytime,  # gap 0: the optimal decision, certified
+        "index": Index,  # the Whittle-index policy (fast/search/index.py)
         "greedy": Greedy,
         "random": Random,
     }

@@ -46,13 +46,15 @@ STORE_NAME = "closed_loop.sqlite"
 
 
 def study_planners() -> tuple[tuple[object, int], ...]:
-    """(settings, horizon) of the study's planners, in report order."""
-    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive
+    """(settings, horizon) of the study's planners, in report order: the issue's five,
+    and the index policy (issue 13) at T = 6 as a third baseline."""
+    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive, Index
     from mabsense.fast.simulate.baselines import Greedy, Random
 
     return (
         (Greedy(), 1),
         (Random(), 1),
+        (Index(), 6),
         (Exhaustive(), 3),
         (RTBSS(bound="whittle-k"), 6),
         (POMCP(simulations=1000), 6),
