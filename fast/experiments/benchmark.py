@@ -38,6 +38,8 @@ them alike), with Python's garbage collector off during the timed loop (as
 * ``faults``: seconds for Ctrl-C to stop ``reproduce --workers 2`` (target 5 s), and
   for ``exact`` to answer or refuse the issue's 7-decimal example (target 10 s)
   (fast/experiments/faults.py, issue 10).
+* ``anytime``, ``certified``, ``index``: the anytime planner and the index policy
+  (fast/experiments/certified.py; ``certified`` runs 1 s per belief and configuration).
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
+from mabsense.fast.experiments import certified
 from mabsense.fast.experiments.certify import bench_certify
 from mabsense.fast.experiments.faults import bench_faults
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
@@ -281,6 +284,10 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "factored": lambda seed, **_: factored_benchmark.run(seed),
     "certify": lambda seed, beliefs, **_: bench_certify(seed, beliefs),
     "faults": lambda **_: bench_faults(),
+    # issue 13 (fast/experiments/certified.py): the anytime planner and the index policy
+    "anytime": lambda seed, beliefs, **_: certified.bench_anytime(seed, beliefs=beliefs),
+    "certified": lambda seed, beliefs, **_: certified.bench_certified(seed, beliefs=beliefs),
+    "index": lambda seed, beliefs, **_: certified.bench_index(seed, beliefs=beliefs),
 }
 KINDS = tuple(BENCHMARKS)
 

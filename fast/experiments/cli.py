@@ -1,6 +1,7 @@
 """The experiments' subcommands: ``mabsense reproduce``, ``report`` and ``bench``.
 
-* ``reproduce``: the experiments of Section VI (module ``runner``), then the reports.
+* ``reproduce``: the experiments of Section VI (module ``runner``), then the reports,
+  and the scaling report (module ``scaling``, measured afresh on every run).
   The quick default writes its reports under the results folder
   (``results/reports/``) and never touches the committed ``reports/``; ``--full``
   (or an explicit ``--reports``) writes ``reports/``.
@@ -176,13 +177,20 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         store.close()
     for path in write_reports(records, _report_meta(meta), folder, plan=experiment):
         print(f"wrote {path}")
+    from mabsense.fast.experiments.scaling import write_scaling_report  # issue 13
+
+    command = portable_command("mabsense reproduce", args.argv)
+    revision = meta.get("revision")  # as the case reports: the revision the run started at
+    path = write_scaling_report(
+        folder, full=args.full, seed=args.seed, command=command, revision=revision
+    )
+    print(f"wrote {path}")
     from mabsense.fast.simulate.study import reproduce_hook  # the closed loop (issue 14)
 
     print(f"wrote {reproduce_hook(args, folder, workers=args.workers, scheduler=args.scheduler)}")
     if args.certify:
         from mabsense.fast.experiments.certify import certify_results
 
-        command = portable_command("mabsense reproduce", args.argv)
         for path in certify_results(
             args.results,
             workers=args.workers,

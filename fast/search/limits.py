@@ -118,7 +118,7 @@ def search_memory(
     ``tree_nodes``: belief nodes of the full tree (for ``--tree`` with exhaustive
     search or RTBSS).  Arithmetic on Python ints or floats only (no allocation).
     """
-    from mabsense.fast.search.planners import POMCP, RTBSS
+    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime
 
     m, width, n = problem.cells, problem.actions.shape[1], horizon + 1
     parts = {
@@ -134,13 +134,19 @@ def search_memory(
                 nodes = m * (3**horizon - 1) // 2 + 1
                 caches = 32 * WHITTLE_CACHE_SLOTS * (m * horizon + (m + 1) * n + horizon * n)
                 parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * nodes + caches
+    if isinstance(settings, Anytime):
+        # AnytimeTree (fast/search/anytime.py): 11 scalars and 6 values per action per
+        # node, up to settings.max_nodes nodes; doubling keeps the old copy while it grows.
+        parts["anytime tree"] = 2 * settings.max_nodes * (88 + 48 * width)
+        if tree:
+            parts["--tree"] = settings.max_nodes * (width + 1) * TREE_NODE_BYTES
     if isinstance(settings, POMCP):
         sims = settings.simulations
         parts["POMCP tree"] = (sims + 1) * (48 + 48 * width) + 64
         parts["random numbers"] = min(sims, POMCP_BATCH) * 2 * horizon * 8
         if tree:
             parts["--tree"] = (sims + 1) * (width + 1) * TREE_NODE_BYTES
-    elif tree and not isinstance(settings, RTBSS):
+    elif tree and not isinstance(settings, RTBSS | Anytime):
         parts["--tree"] = 2 * tree_nodes * TREE_NODE_BYTES
     return SearchMemory(parts)
 
@@ -155,6 +161,31 @@ def check_tree(nodes: int, max_memory: int | None = None) -> None:
             "tree",
             f"the tree has {format_count(nodes)} nodes, about {format_bytes(need)} as a graph "
             f"and GraphML; {stated}",
+        )
+
+
+#: The anytime planner's lower bound and the index policy evaluate a policy's exact
+#: value over its observation tree, 2^h - 1 belief nodes for h decisions left: this is
+#: the largest such tree they may walk (about a second at the default).
+MAX_POLICY_NODES = 10**8
+
+
+def _check_policy_tree(settings: Planner, horizon: int) -> None:
+    """Refuse the anytime planner and the index policy where one policy evaluation
+    (its observation tree: 2^T - 1 nodes at the root) or the recursion is too deep."""
+    name = type(settings).__name__.lower()
+    if horizon > MAX_DEPTH:
+        raise LimitError(
+            "horizon",
+            f"{name} evaluates its policy by a recursion of depth T, limited to "
+            f"T <= {MAX_DEPTH}; got T={format_count(horizon)}; use --planner pomcp",
+        )
+    if horizon >= math.log2(MAX_POLICY_NODES + 1):
+        raise LimitError(
+            "horizon",
+            f"{name} evaluates its policy exactly over the observation tree, 2^{horizon} - 1 "
+            f"belief nodes at T={horizon} (at most {format_count(MAX_POLICY_NODES)}); "
+            "use a shorter horizon or --planner pomcp",
         )
 
 
@@ -176,11 +207,13 @@ def check_search(
     :class:`~mabsense.reference.limits.LimitError`; returns the full tree's node
     count (saturated above ``max_nodes``) for exhaustive search and RTBSS, else None.
     """
-    from mabsense.fast.search.planners import POMCP, RTBSS
+    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Index
     from mabsense.fast.search.whittle import MAX_TREE_NODES
 
     nodes = None
-    if not isinstance(settings, POMCP):
+    if isinstance(settings, Anytime | Index):
+        _check_policy_tree(settings, horizon)
+    elif not isinstance(settings, POMCP):
         name = "RTBSS" if isinstance(settings, RTBSS) else "exhaustive search"
         if horizon > MAX_DEPTH:
             raise LimitError(
