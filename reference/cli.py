@@ -75,7 +75,7 @@ def cmd_exact(args: argparse.Namespace) -> int:
     else:  # every monitoring problem is factored (reference/factored/command.py)
         from mabsense.reference.factored.command import factored_bounds
 
-        check_exact_tree(spec, args.horizon, args.max_nodes)
+        check_exact_tree(spec, args.horizon, args.max_nodes, "factored")
         check_digits(spec, args.horizon, args.max_digits or MAX_DIGITS_FACTORED, "factored")
         result = factored_bounds(spec, args.horizon, args.max_nodes)
         skipped = result.skipped

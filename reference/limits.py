@@ -371,19 +371,25 @@ def exact_memory(spec: Monitoring, nodes: int, digits: int) -> int:
     return KERNEL_BYTES * sum(kernel_entries(spec)) + nodes * per_node
 
 
-def check_exact_tree(spec: Monitoring, horizon: int, max_nodes: int) -> int:
-    """Refuse an instance whose tree of V* (the full belief tree from x_0, counted without
-    recursion and saturating above ``max_nodes``) exceeds ``max_nodes``; returns its size.
+def check_exact_tree(spec: Monitoring, horizon: int, max_nodes: int, mode: str = "joint") -> int:
+    """Refuse an instance whose estimated trees exceed ``max_nodes``; returns the estimate.
 
-    The joint and the factored mode search the same tree for V* (the factored mode
-    memoises, so this bounds it).  Raises :class:`LimitError` naming --max-nodes.
+    ``mode`` "joint": the three trees the joint reference builds (V*'s and twice the
+    universal relaxation's, :func:`monitoring_tree_size`); "factored": the tree of V*
+    alone (the factored mode skips a relaxation that does not fit instead,
+    reference/factored/limits.py).  Counted without recursion, saturating above
+    ``max_nodes``.  Raises :class:`LimitError` naming --max-nodes.
     """
-    size = monitoring_tree_size(spec, horizon, cap=max_nodes)
+    if mode == "joint":
+        size = monitoring_tree_size(spec, horizon, cap=max_nodes)
+    else:
+        size = belief_tree_size(spec.x0, spec.actions, 2, horizon, cap=max_nodes)
     if size > max_nodes:
         estimate = describe_tree(spec.x0, spec.actions, 2, horizon, size, max_nodes)
+        which = "" if mode == "joint" else " for V* (factored mode, closed-form estimate)"
         raise LimitError(
             "horizon",
-            f"instance too large for the exact reference: {estimate} belief nodes at "
+            f"instance too large for the exact reference: {estimate} belief nodes{which} at "
             f"T={horizon} (limit {format_count(max_nodes)}; raise it with --max-nodes)",
         )
     return size

@@ -375,8 +375,10 @@ class _Local:
         self.pool: ProcessPoolExecutor | None = None
         self.futures: dict[Future, Task] = {}
         self.taken: set[Future] = set()
+        self.others: set = set()
 
     def start(self) -> None:
+        self.others = set(multiprocessing.active_children())  # not ours to stop
         _warm_up()  # fills numba's on-disk cache once, before any worker loads it
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("fork" if "fork" in methods else None)
@@ -415,15 +417,23 @@ class _Local:
         pool, self.pool = self.pool, None
         processes = list(getattr(pool, "_processes", {}).values())  # no public accessor in 3.11
         pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
-        for process in processes:
-            process.join(STOP_SECONDS)
-            if process.is_alive():
-                process.kill()
-                process.join(STOP_SECONDS)
+        _end(processes)
         pool.shutdown(wait=True)
+        # A worker the pool's table no longer listed (it drops a dead worker's entry
+        # while the manager thread tears down) is still our child: end it too.
+        _end([p for p in multiprocessing.active_children() if p not in self.others])
+
+
+def _end(processes: Sequence[multiprocessing.process.BaseProcess]) -> None:
+    """SIGTERM each live process, then SIGKILL what is still alive after STOP_SECONDS."""
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(STOP_SECONDS)
+        if process.is_alive():
+            process.kill()
+            process.join(STOP_SECONDS)
 
 
 class _Dask:

@@ -2,8 +2,10 @@
 
     python -m mabsense.fast.experiments.verify [--workers 2] [--skip-theory]
 
-reruns ``mabsense reproduce --full`` into a temporary folder and compares every
-table cell of reports/case1.md and reports/case2.md with the fresh ones, except
+reruns the experiments of ``mabsense reproduce --full`` (the case experiments
+only: the closed-loop study and the scaling report are not rerun) into a
+temporary folder and compares every table cell of reports/case1.md and
+reports/case2.md with the fresh ones, except
 the tables marked as wall-clock times (``reports.WALL_CLOCK`` in their caption
 or section heading: the only cells two runs of one command may differ in); then
 reruns ``mabsense theory`` with the seed and instance count recorded in
@@ -99,6 +101,25 @@ def _theory_command(text: str) -> tuple[int, int] | None:
     return (int(match[1]), int(match[2])) if match else None
 
 
+def _rerun_cases(store_path: Path, folder: Path, workers: int) -> None:
+    """The case experiments of ``reproduce --full`` (seed 2015), reported to ``folder``."""
+    from mabsense.fast.experiments.cli import _report_meta
+    from mabsense.fast.experiments.plan import Plan, describe
+    from mabsense.fast.experiments.reports import write_reports
+    from mabsense.fast.experiments.runner import run_tasks
+    from mabsense.fast.experiments.store import DECISIONS, ResultStore
+
+    plan = Plan.make(full=True)
+    store = ResultStore(store_path)
+    try:
+        store.claim(DECISIONS, describe(plan))
+        run_tasks(store.todo(plan), store, workers=workers, progress=False)
+        records, meta = store.records(plan), store.meta()
+    finally:
+        store.close()
+    write_reports(records, _report_meta(meta), folder, plan=plan)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Rerun, compare, print the first difference; exit 0 (equal), 1 (differ)."""
     from mabsense.cli import main as mabsense
@@ -112,11 +133,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     problems: list[str] = []
     with tempfile.TemporaryDirectory(prefix="mabsense-verify-") as tmp:
         fresh = Path(tmp) / "reports"
-        rerun = ["reproduce", "--full", "--quiet", "--workers", str(args.workers)]
-        code = mabsense([*rerun, "--results", str(Path(tmp) / "results"), "--reports", str(fresh)])
-        if code != 0:
-            print(f"verify: the rerun of mabsense reproduce --full failed ({code})")
-            return 1
+        _rerun_cases(Path(tmp) / "results.sqlite", fresh, args.workers)
         for name in ("case1.md", "case2.md"):
             problems += compare_reports(
                 (committed / name).read_text(), (fresh / name).read_text(), name

@@ -136,10 +136,10 @@ def search_memory(
                 parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * nodes + caches
     if isinstance(settings, Anytime):
         # AnytimeTree (fast/search/anytime.py): 11 scalars and 6 values per action per
-        # node, up to settings.max_nodes nodes; doubling keeps the old copy while it grows.
-        parts["anytime tree"] = 2 * settings.max_nodes * (88 + 48 * width)
+        # node, for tree_nodes <= settings.max_nodes nodes; doubling keeps the old copy.
+        parts["anytime tree"] = 2 * tree_nodes * (88 + 48 * width)
         if tree:
-            parts["--tree"] = settings.max_nodes * (width + 1) * TREE_NODE_BYTES
+            parts["--tree"] = tree_nodes * (width + 1) * TREE_NODE_BYTES
     if isinstance(settings, POMCP):
         sims = settings.simulations
         parts["POMCP tree"] = (sims + 1) * (48 + 48 * width) + 64
@@ -205,7 +205,8 @@ def check_search(
     arm trees (MAX_TREE_NODES), and the memory of :func:`search_memory` against
     ``max_memory`` (default: ``reference.limits.memory_limit``).  Raises
     :class:`~mabsense.reference.limits.LimitError`; returns the full tree's node
-    count (saturated above ``max_nodes``) for exhaustive search and RTBSS, else None.
+    count (saturated above ``max_nodes``) for exhaustive search and RTBSS, the anytime
+    tree's largest size, else None.
     """
     from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Index
     from mabsense.fast.search.whittle import MAX_TREE_NODES
@@ -213,6 +214,9 @@ def check_search(
     nodes = None
     if isinstance(settings, Anytime | Index):
         _check_policy_tree(settings, horizon)
+        if isinstance(settings, Anytime):  # its tree: at most max_nodes, at most the full tree
+            full = belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap=max_nodes)
+            nodes = min(settings.max_nodes, full)
     elif not isinstance(settings, POMCP):
         name = "RTBSS" if isinstance(settings, RTBSS) else "exhaustive search"
         if horizon > MAX_DEPTH:
