@@ -3,6 +3,7 @@
     mabsense bench --fast                      # everything, 100 beliefs
     mabsense bench --fast rtbss --beliefs 20
     mabsense bench --fast whittle              # the valid bounds, Case 1 and Case 2
+    mabsense bench --fast bounds               # every bound: tightness and cost (issue 12)
     mabsense bench --fast table1               # the counts behind Table I
 
 Kinds (each prints one table; figures are medians and means over one run):
@@ -23,6 +24,13 @@ Timing (``rtbss``, ``whittle``): each belief is solved by every planner in turn
 (interleaved, so that a slower or faster spell of a shared machine hits all of
 them alike), with Python's garbage collector off during the timed loop (as
 ``timeit`` does; a collection would be charged to whichever decision triggers it).
+* ``bounds``: every RTBSS bound side by side (pu, pk, whittle, whittle-k, occupancy)
+  against exhaustive search at T = 6, N beliefs each in Case 1 and Case 2 (medium)
+  on the 6 x 6 grid and max(N // 10, 2) in Case 1 on a 20 x 20 grid, interleaved per
+  belief as ``rtbss`` does: mean and median ms, their ratios to exhaustive search,
+  action nodes, how often the value is V*, and the tightness U(b) / V*(b) - 1 (mean
+  and worst); targets of issue 12 for the default valid bound (DEFAULT_BOUND of
+  fast/search/cli.py): >= 20x on the 6 x 6 grid and >= 5x on the 20 x 20 grid.
 * ``pomcp``: POMCP simulations per second at T = 6 from the centre cell; target
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
@@ -168,6 +176,47 @@ def bench_whittle(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[R
     return rows
 
 
+#: Issue 12's speed-up targets for the default valid bound at T = 6.
+BOUNDS_TARGETS = {"6x6": 20.0, "20x20": 5.0}
+#: The bounds of the ``bounds`` benchmark, in table order.
+ALL_BOUNDS = ("pu", "pk", "whittle", "whittle-k", "occupancy")
+
+
+def bench_bounds(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
+    """Every RTBSS bound against exhaustive search, with tightness (module docstring)."""
+    from mabsense.fast.search.cli import DEFAULT_BOUND
+
+    planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
+    planners.update({f"rtbss {b}": RTBSS(b) for b in ALL_BOUNDS})
+    default = f"rtbss {DEFAULT_BOUND}"
+    rows = []
+    for label, case, side, n in (
+        ("6x6", "1", 6, beliefs),
+        ("6x6", "2-medium", 6, beliefs),
+        ("20x20", "1", 20, max(beliefs // 10, 2)),
+    ):
+        spec = paper_instance(np.random.default_rng(seed), case, width=side, height=side)
+        problem = FactoredProblem.from_monitoring(spec.with_x0(centre_cell(side, side)))
+        points = random_beliefs(problem, n, np.random.default_rng(seed + 1))
+        results = _interleaved(problem, points, planners, horizon)
+        speed = _speed_rows(f"{label} Case {case}: ", results, horizon, False)
+        for name, row in zip(results, speed, strict=True):
+            decisions, base = results[name], results["exhaustive"]
+            if "root_bound" in decisions[0].stats:
+                gaps = [
+                    d.stats["root_bound"] / e.value - 1
+                    for d, e in zip(decisions, base, strict=True)
+                ]
+                row["U/V*-1 mean"] = statistics.fmean(gaps)
+                row["U/V*-1 worst"] = max(gaps)
+            row.pop("target", None)
+            if name == default:
+                met = row["x (means)"] >= BOUNDS_TARGETS[label]
+                row["target"] = f"{BOUNDS_TARGETS[label]:g}x " + ("met" if met else "MISSED")
+            rows.append(row)
+    return rows
+
+
 def bench_pomcp(seed: int = 0, horizon: int = 6, simulations: int = 200_000) -> list[Row]:
     """POMCP simulations per second from the centre cell, both rollouts."""
     problem = _domain(seed)
@@ -215,6 +264,7 @@ BENCHMARKS: dict[str, Callable[..., list[Row]]] = {
     "exhaustive": lambda seed, **_: bench_exhaustive(seed),
     "rtbss": lambda seed, beliefs, **_: bench_rtbss(seed, beliefs=beliefs),
     "whittle": lambda seed, beliefs, **_: bench_whittle(seed, beliefs=beliefs),
+    "bounds": lambda seed, beliefs, **_: bench_bounds(seed, beliefs=beliefs),
     "pomcp": lambda seed, simulations, **_: bench_pomcp(seed, simulations=simulations),
     "table1": lambda seed, **_: bench_table1(seed),
 }
@@ -237,7 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("kinds", nargs="*", help=f"any of {', '.join(KINDS)} (default: all)")
     parser.add_argument(
-        "--beliefs", type=int, default=100, help="random beliefs for rtbss and whittle"
+        "--beliefs", type=int, default=100, help="random beliefs for rtbss, whittle and bounds"
     )
     parser.add_argument("--simulations", type=int, default=200_000, help="POMCP simulations")
     parser.add_argument("--seed", type=int, default=0, help="seed of the instance and beliefs")

@@ -29,8 +29,9 @@ __all__ = [
 
 CONFIGS = ("1", "2-slow", "2-medium", "2-fast")
 CONFIG_ID = {c: i + 1 for i, c in enumerate(CONFIGS)}
-#: The paper's greedy bounds and the valid Lagrangian bounds (issue 5).
-RTBSS_BOUNDS = ("pu", "pk", "whittle", "whittle-k")
+#: The paper's greedy bounds, the valid Lagrangian bounds (issue 5) and the valid
+#: occupancy bound (issue 12).
+RTBSS_BOUNDS = ("pu", "pk", "whittle", "whittle-k", "occupancy")
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,7 @@ BOUND_NAMES = {
     "pk": "P_k greedy (paper)",
     "whittle": "Lagrangian (valid)",
     "whittle-k": "Lagrangian k-step (valid)",
+    "occupancy": "occupancy LP dual (valid)",
 }
 DYNAMICS = ("slow", "medium", "fast")
 
@@ -140,12 +141,13 @@ def nodes_and_time(records: list[dict], planners: list[str]) -> list[str]:
 
 
 def tightness(records: list[dict], bounds: list[str]) -> list[str]:
-    """Mean and worst root bound / V* per bound and T."""
+    """Mean and worst root bound / V* per bound and T, and the same gaps U/V* - 1 in
+    scientific notation (the occupancy bound's are below the 4 decimals of the first)."""
     by = _group([r for r in records if "root_bound" in r], "planner", "horizon")
     hs = _horizons(records)
-    rows = []
+    rows, gap_rows = [], []
     for b in bounds:
-        cells = []
+        cells, gaps = [], []
         for t in hs:
             ratios = [
                 r["root_bound"] / r["v_star"]
@@ -153,12 +155,21 @@ def tightness(records: list[dict], bounds: list[str]) -> list[str]:
                 if r["v_star"] > 0
             ]
             cells.append(f"{_mean(ratios):.4f} / {max(ratios):.4f}" if ratios else "-")
+            gaps.append(
+                f"{_mean(q - 1 for q in ratios):.2e} / {max(ratios) - 1:.2e}" if ratios else "-"
+            )
         rows.append([BOUND_NAMES[b], *cells])
+        gap_rows.append([BOUND_NAMES[b], *gaps])
     return [
         "Cells: mean / worst (largest) root bound divided by V*; a ratio below 1 is an invalid "
         "bound.",
         "",
         _table(rows, ["bound", *[f"T={t}" for t in hs]]),
+        "",
+        "Cells: mean / worst of root bound / V* - 1 (a negative mean: the bound is below V* "
+        "on average; the counts of the violations section say where).",
+        "",
+        _table(gap_rows, ["bound", *[f"T={t}" for t in hs]]),
         "",
     ]
 

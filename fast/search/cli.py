@@ -3,7 +3,11 @@
 ``plan PROBLEM.json --horizon T --planner ...`` makes one decision at the file's
 prior with a fast planner.  ``seconds`` is the search alone; ``warmup_seconds``
 is what this process spent beforehand compiling the planner's numba kernels or
-loading them from the cache (only the chosen planner's kernels are loaded).
+loading them from the cache (only the chosen planner's kernels are loaded).  For
+RTBSS, ``--json`` adds ``stats``: ``root_bound`` (max_a U(b, a) at the root),
+``lower_bound``, ``upper_bounds`` {a: U(b, a)}, ``pruned_actions`` (root actions cut
+without expansion), ``pruned_nodes``, and with ``--bound occupancy`` ``occupancy``
+(``root_dual``, ``layers``, ``evaluations``; fast/search/rtbss.py ``search``).
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ if TYPE_CHECKING:
 __all__ = ["BOUNDS", "DEFAULT_BOUND", "PLANNERS", "fast_tree_size", "register"]
 
 PLANNERS = ("exhaustive", "rtbss", "pomcp")
-BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k")
+BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k", "occupancy")
 #: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
 #: Lagrangian bound (the paper's greedy bounds can prune the optimal action).
 DEFAULT_BOUND = "whittle-k"
@@ -91,6 +95,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "planner": args.planner,
         "settings": dict(vars(settings)),
     }
+    if args.planner == "rtbss":
+        out["stats"] = _rtbss_stats(decision.stats)
     if args.json:
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -105,9 +111,29 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"{decision.belief_nodes} belief nodes, {decision.action_nodes} action nodes, "
         f"{1000 * decision.seconds:.3f} ms search (+{warmup_seconds:.2f} s kernel warm-up)"
     )
+    if args.planner == "rtbss":
+        stats = out["stats"]
+        print(
+            f"root bound {stats['root_bound']:.10f} nats; pruned root actions: "
+            + (", ".join(str(a) for a in stats["pruned_actions"]) or "none")
+        )
     if args.tree is not None:
         print(f"tree written to {args.tree}")
     return 0
+
+
+def _rtbss_stats(stats: dict) -> dict:
+    """RTBSS's root statistics as JSON (cell keys as strings, the order of A(x))."""
+    out = {
+        "root_bound": stats["root_bound"],
+        "lower_bound": stats["lower_bound"],
+        "upper_bounds": {str(a): u for a, u in stats["upper_bounds"].items()},
+        "pruned_actions": list(stats["pruned_actions"]),
+        "pruned_nodes": stats["pruned_nodes"],
+    }
+    if "occupancy" in stats:
+        out["occupancy"] = dict(stats["occupancy"])
+    return out
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -119,7 +145,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bound",
         choices=BOUNDS,
-        help=f"RTBSS upper bound (default {DEFAULT_BOUND}, valid; pu/pk are the paper's)",
+        help=f"RTBSS upper bound (default {DEFAULT_BOUND}, valid; occupancy: valid and tightest, "
+        "slow; pu/pk are the paper's)",
     )
     p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="POMCP seed (default 0)")

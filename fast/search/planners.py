@@ -4,8 +4,9 @@
     decision.action, decision.value, decision.q_values, decision.belief_nodes, ...
 
 * :class:`Exhaustive` — eq. (3) over the full belief tree (fast/search/exhaustive.py).
-* :class:`RTBSS` — branch and bound with V^{pi_G} and a relaxed greedy bound or a
-  valid Lagrangian bound (fast/search/rtbss.py, fast/search/bounds.py, fast/search/whittle.py).
+* :class:`RTBSS` — branch and bound with V^{pi_G} and a relaxed greedy bound, a
+  valid Lagrangian bound or the valid occupancy bound (fast/search/rtbss.py,
+  fast/search/bounds.py, fast/search/whittle.py, fast/search/occupancy.py).
 * :class:`POMCP` — UCT over the belief MDP with the exact reward (fast/search/pomcp.py).
 
 Counts follow the convention of fast/search/exhaustive.py (belief nodes and action
@@ -67,7 +68,10 @@ class RTBSS:
             ``"pk"`` (V_k^{pi_G}, k = h - 1: the cells within distance h of x; the
             paper's greedy bounds, not valid in general), ``"whittle"`` or
             ``"whittle-k"`` (the Lagrangian bound of reference/whittle.py, plain or
-            k-step: valid, so RTBSS returns V* and an optimal action; fast/search/whittle.py).
+            k-step: valid, so RTBSS returns V* and an optimal action; fast/search/whittle.py),
+            ``"occupancy"`` (the dual of the per-cell occupancy LP of issue 12: valid and
+            the tightest, but its solve costs more than exhaustive search at T = 6 on
+            the 6 x 6 grid; fast/search/occupancy.py).
         lower: the lower bound L, default ``"greedy"`` (V^{pi_G}, with the greedy
             action as the incumbent) or ``"none"`` (-inf).
     """
@@ -147,7 +151,8 @@ class Decision:
         seconds: wall time of the search.
         tree: the search tree (``plan(..., tree=True)``), else None.
         stats: planner-specific figures (RTBSS: ``upper_bounds``, ``root_bound``,
-            ``lower_bound``, ``pruned_actions``, ``pruned_nodes``; POMCP: ``simulations``,
+            ``lower_bound``, ``pruned_actions``, ``pruned_nodes``, and with the occupancy
+            bound ``occupancy``, fast/search/rtbss.py ``search``; POMCP: ``simulations``,
             ``simulations_per_second``, ``visits``).
     """
 
@@ -263,7 +268,8 @@ def _tiny_problem() -> FactoredProblem:
 
 
 def _every_planner() -> tuple[Planner, ...]:
-    tree_search = tuple(RTBSS(b) for b in ("none", "pu", "pk", "whittle", "whittle-k"))
+    bounds = ("none", "pu", "pk", "whittle", "whittle-k", "occupancy")
+    tree_search = tuple(RTBSS(b) for b in bounds)
     return (Exhaustive(), *tree_search, RTBSS("pk", "none"), POMCP(8), POMCP(8, rollout="greedy"))
 
 

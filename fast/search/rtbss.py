@@ -23,8 +23,14 @@ remaining decisions at b:
   own cell, whittle / whittle-k = the grid minimum of the Lagrangian bound, plain
   or k-step from the child's own cell, fast/search/whittle.py).  With a Whittle code the
   search moves each touched cell's arm-tree node along with its lazy belief
-  (``sense_cell``/``restore_cell`` next to ``touch``/``untouch``).  Actions are
-  sorted by U decreasing, ties by index (a stable sort), and expanded while
+  (``sense_cell``/``restore_cell`` next to ``touch``/``untouch``).  With ``occupancy``
+  U(b, a) at h >= 3 is read off the occupancy layers (fast/search/occupancy.py: the root's
+  layer is solved before the search; ``occupancy_down``/``occupancy_up`` next to
+  ``touch``/``untouch``), and a node with h >= RESOLVE_MIN_H whose next action still has
+  U(b, a) > L_T(b) after its first expansion gets its own layer, warm-started from the
+  layer above: U of its remaining actions becomes min(old, new) (both are valid) and
+  they are re-sorted before the cut is tested again (the ``resolve`` test of the loop).
+  Actions are sorted by U decreasing, ties by index (a stable sort), and expanded while
   U(b, a_i) > L_T(b), strictly: the first failure prunes the rest, as U is sorted.
   At h = 1, U(b, a) = R(b, a) = Q_1(b, a) (no bound code changes the last step), so
   with ``lower`` every last-step action is cut (L_T(b) = max_a R(b, a) already)
@@ -41,9 +47,11 @@ value of a policy it can follow); with ``whittle``/``whittle-k`` (valid bounds) 
 value is V* and the action is exactly optimal, there and in
 tests/test_fast_whittle.py (``test_rtbss_whittle_is_optimal``,
 ``test_counterexamples``; ``test_search_bounds_equal_the_exact_ones`` checks every
-recorded U(b, a) against the exact bound).  tests/test_fast_6x6.py::
-test_rtbss_equals_a_plain_rtbss_on_the_grid replays this docstring in plain Python
-on the 6 x 6 grid: same value, action, expanded and pruned counts.
+recorded U(b, a) against the exact bound); with ``occupancy`` (valid) likewise, in
+tests/test_fast_occupancy.py (``test_rtbss_occupancy_is_optimal``,
+``test_search_bounds_hold_at_every_node``: every recorded U(b, a) >= Q*(b, a)).
+tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid replays this
+docstring in plain Python on the 6 x 6 grid: same value, action, expanded and pruned counts.
 
 Counts follow fast/search/exhaustive.py: an action node is a (b, a) that was expanded
 (Q evaluated); a pruned action is counted separately (``pruned_nodes``); the
@@ -62,12 +70,29 @@ from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_looku
 from mabsense.fast.search.bounds import (
     BOUND_CODES,
     BOUND_NONE,
+    BOUND_OCCUPANCY,
     BOUND_WHITTLE,
+    BOUND_WHITTLE_K,
     WHITTLE_VARIANTS,
     greedy_index,
     node_bounds,
 )
 from mabsense.fast.search.exhaustive import SearchResult, run_search
+from mabsense.fast.search.occupancy import (
+    FULL_BUDGET,
+    RESOLVE_BUDGET,
+    RESOLVE_MIN_H,
+    OccupancyState,
+    occupancy_down,
+    occupancy_pop,
+    occupancy_push,
+    occupancy_root,
+    occupancy_row,
+    occupancy_state,
+    occupancy_statistics,
+    occupancy_top,
+    occupancy_up,
+)
 from mabsense.fast.search.tree import (
     ACTION,
     ACTION_NODES,
@@ -102,6 +127,21 @@ def _sort_by_bound(u: np.ndarray, order: np.ndarray, n: int) -> None:
 
 
 @njit(cache=True, inline="always")
+def _resort(u: np.ndarray, order: np.ndarray, k: int, n: int) -> None:
+    """order[k:n] by decreasing u, ties by index (an insertion sort of that segment)."""
+    for a in range(k + 1, n):
+        v = order[a]
+        i = a
+        while i > k:
+            w = order[i - 1]
+            if not (u[w] < u[v] or (u[w] == u[v] and w > v)):
+                break
+            order[i] = w
+            i -= 1
+        order[i] = v
+
+
+@njit(cache=True, inline="always")
 def _count_bad_bounds(tr: Trace, d: int, n: int, code: int, lower: bool, value: float) -> None:
     """Count bounds that are not numbers: a cut on NaN (or on a spurious inf) is arbitrary.
 
@@ -132,14 +172,23 @@ def _prune(b: LazyBelief, tr: Trace, x: int, d: int, k: int, me: int) -> None:
 
 @njit(cache=True)
 def _expand(
-    b: LazyBelief, tr: Trace, x: int, d: int, code: int, lower: bool, ws: WhittleState, me: int
+    b: LazyBelief,
+    tr: Trace,
+    x: int,
+    d: int,
+    code: int,
+    lower: bool,
+    ws: WhittleState,
+    os: OccupancyState,
+    me: int,
 ) -> float:
     """L_T(b) at a lazy belief of depth d in cell x, h = T - d >= 1 (module docstring).
 
     Leaves s, R, U and the searched Q (NaN if not expanded) of each action in
     tr.rows[d], L(b) in tr.rows[d, 4, 0] and the chosen index in tr.best[d].
     Fields are read where they are used (fast/model/belief.py, performance notes).
-    With a Whittle bound, ``ws`` follows every touch (``sense_cell``).
+    With a Whittle bound, ``ws`` follows every touch (``sense_cell``); with the
+    occupancy bound, ``os`` does (``occupancy_down``).
     """
     h, n = b.horizon - d, b.n_actions[x]
     for j in range(n):
@@ -149,6 +198,9 @@ def _expand(
             s, r = fill_memo(b, a, d)
         tr.rows[d, S_ROW, j], tr.rows[d, R_ROW, j], tr.rows[d, Q_ROW, j] = s, r, np.nan
     value = node_bounds(code, lower, b, ws, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
+    occupied = code == BOUND_OCCUPANCY
+    if occupied and h >= 3:
+        occupancy_row(os, x, d, tr.rows[d], n)
     _count_bad_bounds(tr, d, n, code, lower, value)
     arg = greedy_index(tr.rows[d, R_ROW], n) if lower else -1
     tr.rows[d, L_ROW, 0] = value
@@ -156,8 +208,17 @@ def _expand(
     if tr.on:
         tr.lower[me] = value if lower else np.nan
         tr.upper[me] = tr.rows[d, U_ROW, tr.order[d, 0]]
+    pushed = False
+    whittle = code in (BOUND_WHITTLE, BOUND_WHITTLE_K)
     for k in range(n):
         j = tr.order[d, k]
+        resolve = occupied and k >= 1 and h >= RESOLVE_MIN_H and not pushed
+        if resolve and tr.rows[d, U_ROW, j] > value and occupancy_top(os) < d:
+            pushed = occupancy_push(os, b, x, d, RESOLVE_BUDGET)  # this node's own layer
+            if pushed:
+                occupancy_row(os, x, d, tr.rows[d], n)
+                _resort(tr.rows[d, U_ROW], tr.order[d], k, n)
+                j = tr.order[d, k]
         if not tr.rows[d, U_ROW, j] > value:  # U sorted: later actions have U <= L_T(b) too
             _prune(b, tr, x, d, k, me)
             break
@@ -174,9 +235,12 @@ def _expand(
                 below = 0.0
                 if h > 1:
                     old = touch(b, a, posterior(b, s, z, eta), d + 1)
-                    whittle = code >= BOUND_WHITTLE
                     saved = sense_cell(ws, a, d, z) if whittle else 0
-                    below = _expand(b, tr, a, d + 1, code, lower, ws, child)
+                    if occupied:
+                        occupancy_down(os, x, j, a, z, d)
+                    below = _expand(b, tr, a, d + 1, code, lower, ws, os, child)
+                    if occupied:
+                        occupancy_up(os, d)
                     if whittle:
                         restore_cell(ws, a, saved)
                     untouch(b, a, old)
@@ -190,6 +254,8 @@ def _expand(
             tr.upper[node] = tr.rows[d, U_ROW, j]
         if q > value + TIE_TOLERANCE:
             value, arg = q, j
+    if pushed:
+        occupancy_pop(os)
     tr.best[d] = arg
     return value
 
@@ -209,13 +275,19 @@ def search(
     value L(b) (the value the search returns for it).  The stats hold
     ``upper_bounds`` {a: U(b, a)}, ``root_bound`` U(b) = max_a U(b, a),
     ``lower_bound`` L(b) (None without ``lower``), ``pruned_actions`` (root
-    actions not expanded) and ``pruned_nodes``.
+    actions not expanded) and ``pruned_nodes``; with the occupancy bound also
+    ``occupancy`` {``root_dual``: D at the root's layer (None below three decisions),
+    ``layers``: layers solved below the root, ``evaluations``: of D_tau, in all}.
     """
     variant = WHITTLE_VARIANTS.get(code)
+    occupied = code == BOUND_OCCUPANCY
+    os = occupancy_state(problem, horizon)  # allocated once per problem and horizon
 
     def kernel(b: LazyBelief, t: Trace, me: int) -> float:
         ws = search_state(problem, belief, horizon, variant)  # timed with the search
-        return _expand(b, t, belief.x, 0, code, lower, ws, me)
+        if occupied:  # entered from Python: the recursive kernel keeps one signature
+            occupancy_root(os, b, belief.x, FULL_BUDGET)
+        return _expand(b, t, belief.x, 0, code, lower, ws, os, me)
 
     value, tr, rec, seconds = run_search(problem, belief, horizon, record, kernel)
     if tr.counts[BAD_BOUNDS]:
@@ -239,6 +311,13 @@ def search(
         "pruned_actions": [a for a, q in searched.items() if np.isnan(q)],
         "pruned_nodes": int(counts[PRUNED_NODES]),
     }
+    if occupied:
+        root_dual, layers, evaluations = occupancy_statistics(os)
+        stats["occupancy"] = {
+            "root_dual": None if np.isnan(root_dual) else float(root_dual),
+            "layers": int(layers),
+            "evaluations": int(evaluations),
+        }
     result = SearchResult(
         action=chosen,
         value=float(value),
