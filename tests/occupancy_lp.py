@@ -120,3 +120,41 @@ def occupancy_lp(problem: FactoredProblem, belief: Belief, horizon: int) -> floa
     if result.status != 0:
         raise RuntimeError(f"HiGHS: {result.message}")
     return float(-result.fun)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print OPT / V* - 1 on the --full run's instances (``python -m tests.occupancy_lp``)."""
+    import argparse
+    import statistics
+    import time
+
+    from mabsense.fast.experiments.instances import paper_instance
+    from mabsense.fast.experiments.plan import CONFIG_ID, instance_rng
+    from mabsense.fast.search.planners import Exhaustive, plan
+
+    parser = argparse.ArgumentParser(prog="python -m tests.occupancy_lp", description=main.__doc__)
+    parser.add_argument("--case", choices=list(CONFIG_ID), default="1")
+    parser.add_argument("--horizon", "-T", type=int, default=6)
+    parser.add_argument("--instances", type=int, default=10, help="instances 0..N-1")
+    parser.add_argument("--seed", type=int, default=2015, help="the run's seed (default 2015)")
+    args = parser.parse_args(argv)
+    gaps = []
+    for i in range(args.instances):
+        spec = paper_instance(instance_rng(args.seed, args.case, i), args.case)
+        fp = FactoredProblem.from_monitoring(spec)
+        b = fp.initial_belief()
+        v = plan(Exhaustive(), fp, b, args.horizon).value
+        start = time.perf_counter()
+        lp = occupancy_lp(fp, b, args.horizon)
+        gaps.append(lp / v - 1)
+        print(f"instance {i}: OPT/V* - 1 = {gaps[-1]:.3e} ({time.perf_counter() - start:.1f} s)")
+    print(
+        f"case {args.case}, T = {args.horizon}, {len(gaps)} instances: "
+        f"mean {statistics.fmean(gaps):.3e}, max {max(gaps):.3e}, "
+        f"above V* by more than 1e-9: {sum(g > 1e-9 for g in gaps)}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

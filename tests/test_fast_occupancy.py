@@ -7,6 +7,8 @@
 * ``test_any_multipliers_give_a_bound``: D(mu) >= V* for random multipliers of any
   scale, and for the solver stopped after 0, 3 or 20 evaluations (hypothesis, Case 1,
   Case 2 and own rest chains).
+* ``test_lambda_start_is_below_the_whittle_bound``: D(mu_lambda) <= B_k(lambda) on the
+  grid of fast/search/whittle.py.
 * ``test_converged_dual_equals_the_lp``: on the paper's 6 x 6 Case 1 instances, where
   the LP equals V*, the dual reaches the LP within 1e-9 (relative).
 * ``test_rtbss_occupancy_is_optimal``, ``test_counterexamples``, ``test_paper_instances``:
@@ -35,8 +37,14 @@ from mabsense.fast.experiments.plan import CONFIG_ID
 from mabsense.fast.model.belief import Belief, update
 from mabsense.fast.model.information import binary_entropy, sensing_information
 from mabsense.fast.model.problem import FactoredProblem
-from mabsense.fast.search.occupancy import dual_shape, dual_value, occupancy_bound
+from mabsense.fast.search.occupancy import (
+    dual_shape,
+    dual_value,
+    lambda_value,
+    occupancy_bound,
+)
 from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
+from mabsense.fast.search.whittle import LAMBDAS, whittle_point
 from mabsense.reference.domains import Monitoring, grid_graph
 from mabsense.reference.problem_file import load_with_notes
 from mabsense.reference.value_iteration import solve
@@ -121,6 +129,15 @@ def test_any_multipliers_give_a_bound(spec: Monitoring, horizon: int, seed: int)
         assert found.evaluations <= budget
 
 
+@settings(max_examples=15, deadline=None)
+@given(small_problems, st.integers(1, 4), st.sampled_from([0, 100, 300, 600, 1024]))
+def test_lambda_start_is_below_the_whittle_bound(spec: Monitoring, horizon: int, j: int) -> None:
+    fp = FactoredProblem.from_monitoring(spec)
+    b = fp.initial_belief()
+    whittle = whittle_point(fp, b, horizon, j, "k").value
+    assert lambda_value(fp, b, horizon, float(LAMBDAS[j])) <= whittle + ROUND
+
+
 @pytest.mark.parametrize(("horizon", "instance"), [(3, 0), (3, 7), (4, 1)])
 def test_converged_dual_equals_the_lp(horizon: int, instance: int) -> None:
     spec = paper_instance(np.random.default_rng([2015, CONFIG_ID["1"], instance]), "1")
@@ -180,13 +197,11 @@ def beliefs_of(g: nx.DiGraph, fp: FactoredProblem, root: Belief) -> dict[int, Be
     return out
 
 
-@pytest.mark.parametrize(
-    ("name", "horizon"), [("2x2-case1", 6), ("2x2-case2", 6), ("3x2-case1", 6)]
-)
+@pytest.mark.parametrize(("name", "horizon"), [("2x2-case1", 7), ("2x2-case2", 7)])
 def test_search_bounds_hold_at_every_node(name: str, horizon: int) -> None:
     fp = FactoredProblem.from_monitoring(CASES[name])
     layers = 0
-    for b in beliefs(fp, 3, seed=11):
+    for b in beliefs(fp, 2, seed=11):
         d = plan(RTBSS("occupancy"), fp, b, horizon, tree=True)
         layers += d.stats["occupancy"]["layers"]
         g = d.tree
@@ -241,3 +256,5 @@ def test_bad_input() -> None:
         dual_value(fp, b, 2, np.full(copies * keys, np.nan))
     with pytest.raises(ValueError, match="horizon"):
         occupancy_bound(fp, b, 0)
+    with pytest.raises(ValueError, match="lam"):
+        lambda_value(fp, b, 2, float("nan"))

@@ -71,8 +71,11 @@ Mersereau (2008), "Relaxations of weakly coupled stochastic dynamic programs",
 Oper. Res. 56(3) (there the LP with separable value functions is shown at least as
 tight as the Lagrangian relaxation with one multiplier per step).  With
 mu_c(s, y, a) = gamma^s lambda (1/K - [a = c]) (K copies) the dual is the Lagrangian
-(Whittle) bound of reference/whittle.py with each arm's movement kept, so it is at
-most B_k(lambda) (a copy can sense c only where the agent can be next to c).
+(Whittle) bound of reference/whittle.py with each arm's movement kept: the K copies'
+gamma^s lambda / K sum to the term lambda sum_s gamma^s of B(lambda), and copy c's
+policies sense c only at steps >= e_c, so each copy's value is at most the arm's
+W_c^k(lambda); hence D(mu_lambda) <= B_k(lambda) (:func:`lambda_value`;
+``test_lambda_start_is_below_the_whittle_bound``).
 
 How it is solved.  D is convex and piecewise linear in mu.  :func:`_solve` runs
 L-BFGS on the entropy-smoothed dual D_tau (V = tau ln sum_a exp(Q / tau), a smooth
@@ -109,6 +112,7 @@ bound, not a fast one (README, "The occupancy bound in search").
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -139,6 +143,7 @@ __all__ = [
     "OccupancyState",
     "dual_shape",
     "dual_value",
+    "lambda_value",
     "occupancy_bound",
     "occupancy_down",
     "occupancy_pop",
@@ -154,26 +159,32 @@ __all__ = [
 #: Smoothing temperatures (nats) of the L-BFGS stages, largest first.
 TAUS = np.array([1e-3, 3e-4, 1e-4, 3e-5, 1e-5, 3e-6, 1e-6])
 #: Evaluations of D_tau per stage at most.
-STAGE_EVALS = 60
+STAGE_EVALS = 40
+#: A solve stops after IDLE_STAGES stages in a row, among those from IDLE_FROM on,
+#: that lower the best D by less than IMPROVED (relative): it has converged.
+IDLE_STAGES, IDLE_FROM, IMPROVED = 2, 2, 1e-12
 #: L-BFGS memory.
 MEMORY = 4
 #: A stage ends after this many iterations that lower D_tau by less than STALL (relative).
 STALL_ITERS, STALL = 3, 1e-15
 #: Golden-section steps on lambda for the start mu_lambda of a root layer.
-GOLDEN_STEPS = 20
+GOLDEN_STEPS = 12
 #: lambda_max of the Whittle grid (reference/whittle.py, |Z| = 2): every minimiser is below.
 LAMBDA_MAX = 0.75
-#: Evaluations of a solve from scratch (the ``occupancy`` bound's budget).
-FULL_BUDGET = 600
+#: Evaluations of a solve from scratch (the ``occupancy`` bound's budget; measured: the
+#: paper's Case 1 instances at T = 6 converge within about 100-200).
+FULL_BUDGET = 240
 #: The first stage (index into TAUS) of a warm-started solve.
 WARM_STAGE = 3
 #: Evaluations of a warm-started solve inside a search.
 RESOLVE_BUDGET = 60
-#: Layers are added in the search only at nodes with at least this many decisions left
-#: (below, the subtree costs less to search than a solve; measured at T = 6).
-RESOLVE_MIN_H = 5
+#: Layers are added in the search only at nodes with at least this many decisions left:
+#: below, the subtree costs less to search than a warm-started solve (measured on the
+#: 6 x 6 grid: a subtree with 5 decisions left about 1-2 ms, a solve of RESOLVE_BUDGET
+#: evaluations 20-60 ms).
+RESOLVE_MIN_H = 6
 #: Smoothed terms below exp(-CUT) of the largest are dropped (they are < 1e-15 of it).
-CUT = 36.0
+CUT = 25.0
 
 #: Columns of ``head`` (one row per layer): depth of the root, its cell, horizon,
 #: copies, keys, positions, states, slots, then offsets into ``ist`` and ``fst``.
@@ -853,10 +864,11 @@ def _solve(os: OccupancyState, li: int, budget: int, first_stage: int, start: fl
     best = start
     for i in range(n):
         best_x[i] = x[i]
-    evals = 0
+    evals, idle = 0, 0
     for stage in range(first_stage, TAUS.shape[0]):
-        if evals >= budget:
+        if evals >= budget or idle >= IDLE_STAGES:
             break
+        before = best
         tau = TAUS[stage]
         f, h = _passes(os, li, x, tau, g)
         evals += 1
@@ -922,6 +934,8 @@ def _solve(os: OccupancyState, li: int, budget: int, first_stage: int, start: fl
             for i in range(n):
                 x[i], g[i] = xn[i], gn[i]
             f = fn
+        if stage >= IDLE_FROM:
+            idle = idle + 1 if best >= before - IMPROVED * abs(before) else 0
     mu = hd[H_MU]
     for i in range(n):
         os.fst[mu + i] = best_x[i]
@@ -1214,6 +1228,14 @@ def _dual_at(os: OccupancyState, b: LazyBelief, x: int, mu: np.ndarray) -> float
 
 
 @njit(cache=True)
+def _lambda_at(os: OccupancyState, b: LazyBelief, x: int, lam: float) -> float:
+    """D(mu_lambda) of the root layer (the start point of :func:`_whittle_start`)."""
+    _reset(os)
+    _build(os, 0, b, x, 0)
+    return _at_lambda(os, 0, lam)
+
+
+@njit(cache=True)
 def _shape(os: OccupancyState, b: LazyBelief, x: int) -> tuple:
     _reset(os)
     _build(os, 0, b, x, 0)
@@ -1284,6 +1306,17 @@ def dual_value(
     if mu.shape != (k * nk,) or not np.all(np.isfinite(mu)):
         raise ValueError(f"multipliers: expected {k * nk} finite numbers, got shape {mu.shape}")
     return float(_dual_at(os, b, belief.x, mu))
+
+
+def lambda_value(problem: FactoredProblem, belief: Belief, horizon: int, lam: float) -> float:
+    """D(mu_lambda), mu_lambda(c, s, y, a) = gamma^s lambda (1/K - [a = c]): the Whittle
+    multipliers with each copy's movement kept, at most the k-step Lagrangian bound
+    B_k(lambda) of reference/whittle.py (module docstring)."""
+    if not isinstance(lam, int | float) or not math.isfinite(lam):
+        raise ValueError(f"lam: expected a finite number, got {lam!r}")
+    b = _lazy(problem, belief, horizon)
+    os = occupancy_state(problem, horizon)
+    return float(_lambda_at(os, b, belief.x, float(lam)))
 
 
 def dual_shape(problem: FactoredProblem, belief: Belief, horizon: int) -> tuple[int, int, int, int]:
