@@ -136,10 +136,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--case", choices=list(CONFIG_ID), default="1")
     parser.add_argument("--horizon", "-T", type=int, default=6)
     parser.add_argument("--instances", type=int, default=10, help="instances 0..N-1")
+    parser.add_argument("--only", help="comma-separated instance numbers instead of 0..N-1")
     parser.add_argument("--seed", type=int, default=2015, help="the run's seed (default 2015)")
     args = parser.parse_args(argv)
     gaps = []
-    for i in range(args.instances):
+    chosen = [int(v) for v in args.only.split(",")] if args.only else range(args.instances)
+    for i in chosen:
         spec = paper_instance(instance_rng(args.seed, args.case, i), args.case)
         fp = FactoredProblem.from_monitoring(spec)
         b = fp.initial_belief()

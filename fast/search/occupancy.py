@@ -51,8 +51,8 @@ c at node n_c, U(b', a) = gamma^{-s} sum_c Q_c(s, y, n_c, a) >= Q*(b', a), by (i
 applied to the LP at b' restricted to first action a, with multipliers
 mu'_c(s', y', a') = gamma^{-s} mu_c(s + s', y', a') (still summing to 0 over the copies)
 and the copies' MDPs from (s, y, n_c), which the layer contains whole (its states are
-all those reachable from its root).  Copies absent at b' (e_c >= h at b but not at
-b' cannot happen: reach only shrinks) are handled as in the LP.  (iv) Rounding: the
+all those reachable from its root); a cell without a copy in the layer is out of reach
+from b, hence from b', and is left out as in the LP.  (iv) Rounding: the
 multipliers are projected on the subspace before every evaluation, and the residual
 r(s, y, a) = sum_c mu_c(s, y, a) that rounding leaves (a few ulps) is charged to one
 more copy, the agent itself (pi as its occupancy, no reward; :func:`_residual`), which
@@ -80,8 +80,10 @@ W_c^k(lambda); hence D(mu_lambda) <= B_k(lambda) (:func:`lambda_value`;
 How it is solved.  D is convex and piecewise linear in mu.  :func:`_solve` runs
 L-BFGS on the entropy-smoothed dual D_tau (V = tau ln sum_a exp(Q / tau), a smooth
 upper approximation of the max; its gradient is the copies' soft occupancy
-marginals, projected on the subspace), tau decreasing in stages (TAUS), and
-evaluates the hard D(mu) in the same pass at every iterate, keeping the smallest.
+marginals, projected on the subspace), tau decreasing in stages (TAUS, at most
+STAGE_EVALS evaluations each, FULL_BUDGET in all; a solve stops early once IDLE_STAGES
+stages in a row have not lowered D), and evaluates the hard D(mu) in the same pass at
+every iterate, keeping the smallest.
 It starts from the parent layer's multipliers (warm start: shifted by the steps
 between the two roots, rescaled by gamma, projected on the new copies' subspace)
 or, at a search root, from mu_lambda with lambda minimising D(mu_lambda) (golden
