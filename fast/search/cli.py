@@ -5,6 +5,11 @@ prior with a fast planner.  ``seconds`` is the search alone; ``warmup_seconds``
 is what this process spent beforehand compiling the planner's numba kernels or
 loading them from the cache (only the chosen planner's kernels are loaded).
 
+For RTBSS, ``--json`` adds ``stats``: ``root_bound`` (max_a U(b, a) at the root),
+``lower_bound``, ``upper_bounds`` {a: U(b, a)}, ``pruned_actions`` (root actions cut
+without expansion), ``pruned_nodes``, and with ``--bound occupancy`` ``occupancy``
+(``root_dual``, ``layers``, ``evaluations``; fast/search/rtbss.py ``search``).
+
 ``anytime`` (fast/search/anytime.py) stops at ``--gap EPS`` (nats, default 0),
 ``--relative-gap R`` (U - L <= R U), ``--time-limit S`` or ``--max-nodes N`` belief
 nodes, whichever comes first, and
@@ -35,7 +40,7 @@ if TYPE_CHECKING:
 __all__ = ["BOUNDS", "DEFAULT_BOUND", "PLANNERS", "fast_tree_size", "register"]
 
 PLANNERS = ("exhaustive", "rtbss", "pomcp", "anytime", "index")
-BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k")
+BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k", "occupancy")
 #: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
 #: Lagrangian bound (the paper's greedy bounds can prune the optimal action).
 DEFAULT_BOUND = "whittle-k"
@@ -183,6 +188,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "planner": args.planner,
         "settings": dict(vars(settings)),
     }
+    if args.planner == "rtbss":
+        out["stats"] = _rtbss_stats(decision.stats)
     if args.planner in ("anytime", "index"):
         out.update({k: decision.stats[k] for k in ("lower", "upper", "gap")})
     if args.planner == "anytime":
@@ -208,6 +215,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
             f"certified: L = {out['lower']:.10f} <= V* <= U = {out['upper']:.10f}, "
             f"gap {out['gap']:.3g} nats{stopped}"
         )
+    if args.planner == "rtbss":
+        stats = out["stats"]
+        print(
+            f"root bound {stats['root_bound']:.10f} nats; pruned root actions: "
+            + (", ".join(str(a) for a in stats["pruned_actions"]) or "none")
+        )
     if args.tree is not None:
         print(f"tree written to {args.tree}")
     if args.trace is not None:
@@ -229,6 +242,20 @@ def _write_files(args: argparse.Namespace, decision: object) -> None:
         )
 
 
+def _rtbss_stats(stats: dict) -> dict:
+    """RTBSS's root statistics as JSON (cell keys as strings, the order of A(x))."""
+    out = {
+        "root_bound": stats["root_bound"],
+        "lower_bound": stats["lower_bound"],
+        "upper_bounds": {str(a): u for a, u in stats["upper_bounds"].items()},
+        "pruned_actions": list(stats["pruned_actions"]),
+        "pruned_nodes": stats["pruned_nodes"],
+    }
+    if "occupancy" in stats:
+        out["occupancy"] = dict(stats["occupancy"])
+    return out
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``plan`` to the ``mabsense`` parser."""
     p = sub.add_parser("plan", help="plan one decision with a fast planner")
@@ -238,8 +265,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--bound",
         choices=BOUNDS,
-        help=f"upper bound of rtbss, anytime, index (default {DEFAULT_BOUND}, valid; pu/pk are "
-        "the paper's, refused by anytime and index)",
+        help=f"upper bound of rtbss, anytime, index (default {DEFAULT_BOUND}, valid; "
+        "occupancy: valid, tightest and slow, rtbss only; pu/pk are the paper's, refused "
+        "by anytime and index)",
     )
     p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
     p.add_argument(

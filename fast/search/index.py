@@ -128,10 +128,13 @@ LAMBDA_LO, LAMBDA_HI = -0.75, 0.75
 BISECTIONS = 32
 #: Largest lookahead H (a cell's tree has up to (3^H - 1) / 2 nodes: 265720 at H = 12).
 MAX_LOOKAHEAD = 12
-#: Bound names that are valid upper bounds on V* (codes of fast/search/bounds.py), the
-#: only ones a certificate may use: the Lagrangian bounds, and the occupancy bound of
-#: the other open issue as soon as its code is in BOUND_CODES.
-VALID_BOUNDS = tuple(n for n in ("whittle-k", "whittle", "occupancy") if n in BOUND_CODES)
+#: Bound names that are valid upper bounds on V* (codes of fast/search/bounds.py) and
+#: that a certificate here may use: the Lagrangian bounds.  The occupancy bound is valid
+#: too, but its U(b, a) at three or more decisions left lives in RTBSS's occupancy layers
+#: (fast/search/occupancy.py); ``node_bounds`` leaves +inf there, which would never close
+#: a gap, so the anytime planner and the index policy refuse it (README, "Occupancy
+#: bound": RTBSS with it measured slower than with whittle-k).
+VALID_BOUNDS = ("whittle-k", "whittle")
 
 
 def valid_bound_code(name: object) -> int:
