@@ -22,7 +22,7 @@ from mabsense.fast.experiments.certify import (
     NEAR,
     verdicts,
 )
-from mabsense.fast.experiments.plan import Plan
+from mabsense.fast.experiments.plan import RTBSS_BOUNDS, Plan
 from mabsense.fast.experiments.runner import AGREE_TOL
 from mabsense.reference.certify.rounding import fraction_bounds
 
@@ -64,7 +64,7 @@ def _planners(records: Sequence[dict], config: str) -> list[str]:
     def key(p: str) -> tuple:
         kind, _, option = p.partition("-")
         if kind == "rtbss":
-            return (order[kind], CERTIFIED_BOUNDS.index(option), 0)
+            return (order[kind], RTBSS_BOUNDS.index(option), 0)
         return (order.get(kind, 2), 0, int(option) if option.isdigit() else 0)
 
     return sorted(names, key=key)
@@ -423,7 +423,10 @@ def write_certified_report(
         "## Certified bound violations",
         "",
         "Cells: decisions whose root bound is certified below V* / certified decisions; the "
-        "float count on the same decisions where it differs.",
+        "float count on the same decisions where it differs. The occupancy bound's root "
+        "values are not enclosed (its RTBSS decisions' agreement is certified above; its "
+        "validity is a theorem, fast/search/occupancy.py, and its float violation counts in "
+        "reports/case1.md and reports/case2.md stay float figures).",
         "",
         *_violation_counts(rows, plan, chosen),
         "## Float verdicts overturned by certification",
