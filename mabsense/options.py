@@ -32,6 +32,7 @@ __all__ = [
     "UsageError",
     "byte_size",
     "horizons",
+    "nonnegative_int",
     "one_line",
     "positive_int",
     "seconds",
@@ -116,6 +117,14 @@ def positive_int(text: str) -> int:
     value = _integer(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {shorten(str(value))}")
+    return value
+
+
+def nonnegative_int(text: str) -> int:
+    """An argparse type: an integer >= 0."""
+    value = _integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {shorten(str(value))}")
     return value
 
 

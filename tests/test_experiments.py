@@ -38,8 +38,32 @@ def test_plan_sizes() -> None:
         (1, 2, 3, 4, 5, 6),
         (10, 100, 1000, 10000),
     )
+    assert (default.occupancy_beliefs, full.occupancy_beliefs) == (None, 250)
     with pytest.raises(ValueError, match="case"):
         Plan.make(case="3")
+    with pytest.raises(ValueError, match="occupancy_beliefs"):
+        Plan.make(occupancy_beliefs=-1)
+    assert Plan.make(beliefs=5, occupancy_beliefs=9).occupancy_beliefs is None  # all of them
+
+
+def test_occupancy_on_the_first_beliefs_only(tmp_path: Path) -> None:
+    """A plan with occupancy_beliefs=1 runs rtbss-occupancy on instance 0 only; the store
+    counts its tasks as done, its records as the plan's, and the reports as complete."""
+    from mabsense.fast.experiments.reports import coverage
+
+    plan = Plan.make(case="2", beliefs=2, horizons=(1, 2), occupancy_beliefs=1, seed=7)
+    todo = tasks(plan)
+    assert [("rtbss-occupancy" in t.planners) for t in todo] == [True, False] * 3
+    store = ResultStore(tmp_path / "r" / "results.sqlite")
+    run_tasks(todo, store, progress=False)
+    assert store.todo(plan) == []
+    records = store.records(plan)
+    occupancy = {(r["config"], r["instance"]) for r in records if r["planner"] == "rtbss-occupancy"}
+    assert occupancy == {(c, 0) for c in plan.configs}
+    cover = coverage(records, plan)
+    assert (cover.stored, cover.total) == (6, 6)
+    assert plan.planned("rtbss-occupancy") == 1 and plan.planned("exhaustive") == 2
+    store.close()
 
 
 def test_records_are_complete_and_scored(tmp_path: Path) -> None:

@@ -17,11 +17,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from mabsense.fast.experiments.plan import FULL_OCCUPANCY_BELIEFS
 from mabsense.options import (
     EXIT_INTERRUPTED,
     UsageError,
     byte_size,
     horizons,
+    nonnegative_int,
     positive_int,
     seconds,
     seed,
@@ -84,6 +86,7 @@ def _report_meta(meta: dict) -> dict:
         **meta,
         "revision": revision,
         "beliefs": plan.get("beliefs", "?"),
+        "occupancy_beliefs": plan.get("occupancy_beliefs"),
         "horizons": ", ".join(map(str, plan.get("horizons", []))),
     }
 
@@ -121,6 +124,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             horizons=args.horizons,
             beliefs=args.beliefs,
             seed=args.seed,
+            occupancy_beliefs=args.occupancy_beliefs,
         )
     except ValueError as error:
         raise UsageError(str(error)) from None
@@ -285,6 +289,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--case", choices=("1", "2", "all"), default="all")
     p.add_argument("--horizons", type=horizons, help="e.g. 1-6 (default 1-5, --full 1-6)")
     p.add_argument("--beliefs", type=positive_int, help="per configuration (100, --full 1000)")
+    p.add_argument(
+        "--occupancy-beliefs",
+        type=nonnegative_int,
+        help="RTBSS with the occupancy bound on the first N beliefs of each configuration "
+        f"(default all; --full {FULL_OCCUPANCY_BELIEFS}: it costs more than all other planners)",
+    )
     p.add_argument("--seed", type=seed, default=2015, help="seed of the experiment (2015)")
     p.add_argument("--workers", type=positive_int, default=1, help="local processes (1)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")

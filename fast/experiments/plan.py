@@ -5,18 +5,27 @@ A *configuration* is one of the paper's four instance families ("1" = Case 1,
 configuration solved at every requested horizon by every planner of that
 configuration.  Instance i of configuration c is drawn from
 ``np.random.default_rng([seed, CONFIG_ID[c], i])`` (:func:`instance_rng`).
+
+The occupancy bound (``rtbss-occupancy``) costs 10-25x the other planners together at
+T = 6 (README, "The occupancy bound"), so a plan may run it on its first
+``occupancy_beliefs`` instances of each configuration only (the same instances as the
+others: instance i is the same belief for every planner); ``--full`` runs it on the
+first :data:`FULL_OCCUPANCY_BELIEFS`, which keeps ``mabsense reproduce --full``, and the
+CI check that reruns it, within minutes.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 __all__ = [
     "CONFIGS",
     "CONFIG_ID",
+    "FULL_OCCUPANCY_BELIEFS",
+    "OCCUPANCY",
     "RTBSS_BOUNDS",
     "Plan",
     "Task",
@@ -32,6 +41,9 @@ CONFIG_ID = {c: i + 1 for i, c in enumerate(CONFIGS)}
 #: The paper's greedy bounds, the valid Lagrangian bounds (issue 5) and the valid
 #: occupancy bound (issue 12).
 RTBSS_BOUNDS = ("pu", "pk", "whittle", "whittle-k", "occupancy")
+#: The occupancy planner's instances per configuration in the ``--full`` plan.
+FULL_OCCUPANCY_BELIEFS = 250
+OCCUPANCY = "rtbss-occupancy"
 
 
 @dataclass(frozen=True)
@@ -43,6 +55,7 @@ class Plan:
     beliefs: int
     pomcp_budgets: tuple[int, ...]
     seed: int
+    occupancy_beliefs: int | None = None
 
     @classmethod
     def make(
@@ -54,9 +67,11 @@ class Plan:
         beliefs: int | None = None,
         seed: int = 2015,
         pomcp_budgets: Sequence[int] | None = None,
+        occupancy_beliefs: int | None = None,
     ) -> Plan:
-        """The reduced default (100 beliefs, T = 1..5, POMCP 10..10^3) or ``full``
-        (1000 beliefs, T = 1..6, POMCP 10..10^4); explicit options override."""
+        """The reduced default (100 beliefs, T = 1..5, POMCP 10..10^3, the occupancy bound
+        on every belief) or ``full`` (1000 beliefs, T = 1..6, POMCP 10..10^4, the occupancy
+        bound on the first :data:`FULL_OCCUPANCY_BELIEFS`); explicit options override."""
         configs = {"1": ("1",), "2": CONFIGS[1:], "all": CONFIGS}.get(case)
         if configs is None:
             raise ValueError(f"case: expected 1, 2 or all, got {case!r}")
@@ -68,12 +83,36 @@ class Plan:
             beliefs=beliefs if beliefs is not None else (1000 if full else 100),
             pomcp_budgets=tuple(pomcp_budgets) if pomcp_budgets else default_n,
             seed=seed,
+            occupancy_beliefs=occupancy_beliefs
+            if occupancy_beliefs is not None
+            else (FULL_OCCUPANCY_BELIEFS if full else None),
         )
         if not plan.horizons or min(plan.horizons) < 1:
             raise ValueError(f"horizons: must be integers >= 1, got {plan.horizons}")
         if plan.beliefs < 1:
             raise ValueError(f"beliefs: must be at least 1, got {plan.beliefs}")
+        if plan.occupancy_beliefs is not None:
+            if plan.occupancy_beliefs < 0:
+                raise ValueError(
+                    f"occupancy_beliefs: must be at least 0, got {plan.occupancy_beliefs}"
+                )
+            if plan.occupancy_beliefs >= plan.beliefs:
+                plan = replace(plan, occupancy_beliefs=None)  # every belief: one plan, one form
         return plan
+
+    def runs(self, name: str, instance: int) -> bool:
+        """Whether planner ``name`` runs on ``instance`` (all but the occupancy planner do)."""
+        return (
+            name != OCCUPANCY
+            or self.occupancy_beliefs is None
+            or (instance < self.occupancy_beliefs)
+        )
+
+    def planned(self, name: str) -> int:
+        """Instances per configuration that planner ``name`` runs on."""
+        if name == OCCUPANCY and self.occupancy_beliefs is not None:
+            return min(self.beliefs, self.occupancy_beliefs)
+        return self.beliefs
 
 
 def describe(plan: Plan) -> dict:
@@ -84,6 +123,7 @@ def describe(plan: Plan) -> dict:
         "beliefs": plan.beliefs,
         "pomcp_budgets": list(plan.pomcp_budgets),
         "seed": plan.seed,
+        "occupancy_beliefs": plan.occupancy_beliefs,
     }
 
 
@@ -95,14 +135,18 @@ def from_description(data: dict) -> Plan:
         beliefs=data["beliefs"],
         pomcp_budgets=tuple(data["pomcp_budgets"]),
         seed=data["seed"],
+        occupancy_beliefs=data.get("occupancy_beliefs"),
     )
 
 
-def planner_names(config: str, plan: Plan) -> list[str]:
-    """The planners run on a configuration, in record order (exhaustive first)."""
+def planner_names(config: str, plan: Plan, instance: int | None = None) -> list[str]:
+    """The planners run on a configuration (on one of its instances, if given), in
+    record order (exhaustive first)."""
     names = ["exhaustive"] + [f"rtbss-{b}" for b in RTBSS_BOUNDS]
     if config == "1":
         names += [f"pomcp-{n}" for n in plan.pomcp_budgets]
+    if instance is not None:
+        names = [n for n in names if plan.runs(n, instance)]
     return names
 
 
@@ -120,7 +164,7 @@ class Task:
 def tasks(plan: Plan) -> list[Task]:
     """Every task of a plan, configuration by configuration."""
     return [
-        Task(c, i, plan.horizons, tuple(planner_names(c, plan)), plan.seed)
+        Task(c, i, plan.horizons, tuple(planner_names(c, plan, i)), plan.seed)
         for c in plan.configs
         for i in range(plan.beliefs)
     ]

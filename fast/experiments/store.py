@@ -498,13 +498,18 @@ class ResultStore:
         for config in plan.configs:
             planners = sorted(set(planner_names(config, plan)))
             rows = self.db.execute(
-                "SELECT instance, COUNT(*) FROM records WHERE config = ? AND instance < ? "
+                "SELECT instance, planner, COUNT(*) FROM records WHERE config = ? AND instance < ? "
                 f"AND horizon IN ({','.join('?' * len(horizons))}) "
-                f"AND planner IN ({','.join('?' * len(planners))}) GROUP BY instance",
+                f"AND planner IN ({','.join('?' * len(planners))}) GROUP BY instance, planner",
                 (config, plan.beliefs, *horizons, *planners),
             )
-            full = len(horizons) * len(planners)
-            done.update((config, i) for i, n in rows if n == full)
+            count: dict[int, int] = {}
+            for i, name, n in rows:
+                if plan.runs(name, i) and n == len(horizons):
+                    count[i] = count.get(i, 0) + 1
+            done.update(
+                (config, i) for i, n in count.items() if n == len(planner_names(config, plan, i))
+            )
         return done
 
     def todo(self, plan: Plan) -> list[Task]:
@@ -550,6 +555,7 @@ class ResultStore:
             and r["instance"] < plan.beliefs
             and r["horizon"] in horizons
             and r["planner"] in planners[r["config"]]
+            and plan.runs(r["planner"], r["instance"])
         ]
 
     # -- records of other kinds -------------------------------------------------
