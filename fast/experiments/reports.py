@@ -30,7 +30,7 @@ import os
 import statistics
 from collections import defaultdict
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -41,6 +41,7 @@ import matplotlib.pyplot as plt
 from tabulate import tabulate
 
 from mabsense.fast.experiments import paper
+from mabsense.fast.experiments.plan import OCCUPANCY
 from mabsense.fast.experiments.runner import AGREE_TOL
 from mabsense.fast.experiments.stats import wilson_interval
 
@@ -75,6 +76,7 @@ class Coverage:
         stored: tasks whose records are all stored; per configuration in ``by_config``.
         total: tasks of the plan.
         by_config: {configuration: (stored, planned) tasks}.
+        occupancy_beliefs: instances of the occupancy planner (None: all).
     """
 
     beliefs: int
@@ -83,11 +85,41 @@ class Coverage:
     stored: int
     total: int
     by_config: dict[str, tuple[int, int]]
+    occupancy_beliefs: int | None = None
+
+    def planned(self) -> Planned:
+        """Records planned per (configuration, planner, horizon)."""
+        return Planned(self.beliefs, self.occupancy_beliefs)
 
     def tasks(self, configs: Iterable[str]) -> tuple[int, int]:
         """(stored, planned) tasks of some configurations."""
         pairs = [self.by_config[c] for c in configs if c in self.by_config]
         return sum(p[0] for p in pairs), sum(p[1] for p in pairs)
+
+
+@dataclass(frozen=True)
+class Planned:
+    """Records planned per (configuration, planner, horizon), times ``factor``: ``beliefs``
+    for every planner but the occupancy planner, which a plan may run on fewer
+    (``occupancy``; fast/experiments/plan.py)."""
+
+    beliefs: int
+    occupancy: int | None = None
+    factor: int = 1
+
+    def of(self, planner: str) -> int:
+        """Records planned for ``planner``."""
+        if planner == OCCUPANCY and self.occupancy is not None:
+            return min(self.beliefs, self.occupancy) * self.factor
+        return self.beliefs * self.factor
+
+    def __mul__(self, factor: int) -> Planned:
+        return replace(self, factor=self.factor * factor)
+
+
+def _of(planned: Planned | None, *planners: str) -> int | None:
+    """Records planned for some planners together (None: nothing planned, no mark)."""
+    return None if planned is None else sum(planned.of(p) for p in planners)
 
 
 def coverage(records: Iterable[dict], plan: Plan) -> Coverage:
@@ -114,6 +146,7 @@ def coverage(records: Iterable[dict], plan: Plan) -> Coverage:
         stored=stored,
         total=plan.beliefs * len(plan.configs),
         by_config=by_config,
+        occupancy_beliefs=plan.occupancy_beliefs,
     )
 
 
@@ -168,14 +201,14 @@ def _mean(values: Iterable[float]) -> float:
 # -- sections ---------------------------------------------------------------------
 
 
-def table_i(records: list[dict], planned: int | None = None) -> list[str]:
+def table_i(records: list[dict], planned: Planned | None = None) -> list[str]:
     """Table I: mean exhaustive nodes per T, ours beside the paper's."""
     by_t = _group([r for r in records if r["planner"] == "exhaustive"], "horizon")
     hs = sorted(t for (t,) in by_t)
 
     def ours(field: str, t: int) -> str:
         rs = by_t[(t,)]
-        return _mark(_num(_mean(r[field] for r in rs)), len(rs), planned)
+        return _mark(_num(_mean(r[field] for r in rs)), len(rs), _of(planned, "exhaustive"))
 
     rows = [
         ["paper (nodes expanded)"] + [_num(paper.TABLE_I_NODES.get(t)) for t in hs],
@@ -205,21 +238,24 @@ def agreement(
     records: list[dict],
     planners: list[str],
     label: Callable[[str], str],
-    planned: int | None = None,
+    planned: Planned | None = None,
 ) -> list[str]:
     """Rows: planner; columns: T; cells: % agreeing with the optimum [95% CI]."""
     by = _group(records, "planner", "horizon")
     hs = _horizons(records)
     rows = [
         [label(p)]
-        + [_mark(_pct(by[(p, t)]), len(by[(p, t)]), planned) if by.get((p, t)) else "-" for t in hs]
+        + [
+            _mark(_pct(by[(p, t)]), len(by[(p, t)]), _of(planned, p)) if by.get((p, t)) else "-"
+            for t in hs
+        ]
         for p in planners
     ]
     return [_table(rows, ["", *[f"T={t}" for t in hs]]), ""]
 
 
 def nodes_and_time(
-    records: list[dict], planners: list[str], planned: int | None = None
+    records: list[dict], planners: list[str], planned: Planned | None = None
 ) -> list[str]:
     """Two tables per planner and T: mean action nodes (reproducible), and mean/median
     milliseconds per decision (wall clock, marked so; ``verify`` skips it)."""
@@ -235,10 +271,9 @@ def nodes_and_time(
                 time_cells.append("-")
                 continue
             ms = [1000 * r["seconds"] for r in rs]
-            node_cells.append(_mark(_num(_mean(r["action_nodes"] for r in rs)), len(rs), planned))
-            time_cells.append(
-                _mark(f"{_mean(ms):.2f} / {statistics.median(ms):.2f}", len(rs), planned)
-            )
+            n = _of(planned, p)
+            node_cells.append(_mark(_num(_mean(r["action_nodes"] for r in rs)), len(rs), n))
+            time_cells.append(_mark(f"{_mean(ms):.2f} / {statistics.median(ms):.2f}", len(rs), n))
         nodes.append([p, *node_cells])
         times.append([p, *time_cells])
     headers = ["planner", *[f"T={t}" for t in hs]]
@@ -254,7 +289,7 @@ def nodes_and_time(
     ]
 
 
-def tightness(records: list[dict], bounds: list[str], planned: int | None = None) -> list[str]:
+def tightness(records: list[dict], bounds: list[str], planned: Planned | None = None) -> list[str]:
     """Mean and worst root bound / V* per bound and T, and the same gaps U/V* - 1 in
     scientific notation (the occupancy bound's are below the 4 decimals of the first)."""
     by = _group([r for r in records if "root_bound" in r], "planner", "horizon")
@@ -266,7 +301,7 @@ def tightness(records: list[dict], bounds: list[str], planned: int | None = None
             rs = by.get((f"rtbss-{b}", t), [])
             ratios = [r["root_bound"] / r["v_star"] for r in rs if r["v_star"] > 0]
             text = f"{_mean(ratios):.4f} / {max(ratios):.4f}" if ratios else "-"
-            cells.append(_mark(text, len(rs), planned) if rs else text)
+            cells.append(_mark(text, len(rs), _of(planned, f"rtbss-{b}")) if rs else text)
             gaps.append(
                 f"{_mean(q - 1 for q in ratios):.2e} / {max(ratios) - 1:.2e}" if ratios else "-"
             )
@@ -290,7 +325,7 @@ def violations(
     records: list[dict],
     bounds: list[str],
     config_label: Callable[[str], str],
-    planned: int | None = None,
+    planned: Planned | None = None,
     groups: int = 1,
 ) -> list[str]:
     """Every (instance, T) where a bound fell below V* or RTBSS lost optimality."""
@@ -313,8 +348,8 @@ def violations(
                 config_label(config),
                 planner,
                 t,
-                _mark(f"{invalid}/{n}", n, planned),
-                _mark(f"{lost}/{n}", n, planned),
+                _mark(f"{invalid}/{n}", n, _of(planned, planner)),
+                _mark(f"{lost}/{n}", n, _of(planned, planner)),
             ]
         )
     lines = [
@@ -351,7 +386,7 @@ def violations(
     for b in bounds:
         n_bad = sum(1 for r in bad if r["planner"] == f"rtbss-{b}")
         n = sum(1 for r in records if r["planner"] == f"rtbss-{b}")
-        total = None if planned is None else planned * groups
+        total = _of(None if planned is None else planned * groups, f"rtbss-{b}")
         lines.append(f"- {BOUND_NAMES[b]}: {_mark(str(n_bad), n, total)} violating decisions.")
     lines.append("")
     return lines
@@ -412,21 +447,21 @@ def runtime_fig2(records: list[dict], path: Path, planners: list[str], partial: 
 
 
 def run_time(
-    records: list[dict], label: Callable[[str], str], planned: int | None = None
+    records: list[dict], label: Callable[[str], str], planned: Planned | None = None
 ) -> list[str]:
     """Total planner seconds per configuration and planner (wall time of the searches)."""
     by = _group(records, "config", "planner")
     configs = sorted({c for c, _ in by})
     planners = sorted({p for _, p in by}, key=_planner_order)
 
-    def total(rs: list[dict], n_planners: int = 1) -> str:
+    def total(rs: list[dict], names: list[str]) -> str:
         text = f"{sum(r['seconds'] for r in rs):.2f}"
-        return _mark(text, len(rs), None if planned is None else planned * n_planners)
+        return _mark(text, len(rs), _of(planned, *names))
 
     rows = [
         [label(c)]
-        + [total(by.get((c, p), [])) for p in planners]
-        + [total([r for p in planners for r in by.get((c, p), [])], len(planners))]
+        + [total(by.get((c, p), []), [p]) for p in planners]
+        + [total([r for p in planners for r in by.get((c, p), [])], planners)]
         for c in configs
     ]
     return [
@@ -486,11 +521,15 @@ def _header(
     return lines
 
 
-def _partial(rs: list[dict], planned: int | None, groups: int) -> str:
-    """A figure title's note when its records are fewer than planned."""
-    if planned is None or len(rs) >= planned * groups:
+def _partial(
+    rs: list[dict], planned: Planned | None, groups: int, planners: Iterable[str] = ("exhaustive",)
+) -> str:
+    """A figure title's note when its records (of ``planners``, ``groups`` horizons each)
+    are fewer than planned."""
+    want = _of(planned, *planners)
+    if want is None or len(rs) >= want * groups:
         return ""
-    return f" ({len(rs)} of {planned * groups} records)"
+    return f" ({len(rs)} of {want * groups} records)"
 
 
 def _empty(title: str, meta: dict, stored: tuple[int, int], case: str, cover: Coverage) -> str:
@@ -511,7 +550,7 @@ def case1(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     stored = None if cover is None else cover.tasks(["1"])
     if not rs and stored is not None:
         return _empty(title, meta, stored, "Case 1", cover)
-    planned = None if cover is None else cover.beliefs
+    planned = None if cover is None else cover.planned()
     hs = len(cover.horizons) if cover is not None else 1
     bounds = sorted(
         {r["planner"].removeprefix("rtbss-") for r in rs if r["planner"].startswith("rtbss-")},
@@ -568,7 +607,9 @@ POMCP_NOTE = (
 )
 
 
-def pomcp_tables(records: list[dict], pomcp: list[str], planned: int | None = None) -> list[str]:
+def pomcp_tables(
+    records: list[dict], pomcp: list[str], planned: Planned | None = None
+) -> list[str]:
     """Tables II and III: POMCP agreement and loss, ours beside the paper's."""
     by = _group(records, "planner", "horizon")
     hs = _horizons(records, 2)
@@ -579,7 +620,7 @@ def pomcp_tables(records: list[dict], pomcp: list[str], planned: int | None = No
         agree_rows.append(
             [f"{n}"]
             + [
-                f"{_mark(_pct(by[(p, t)]), len(by[(p, t)]), planned)} "
+                f"{_mark(_pct(by[(p, t)]), len(by[(p, t)]), _of(planned, p))} "
                 f"(paper {paper_agree.get(t, '-')})"
                 if by.get((p, t))
                 else "-"
@@ -594,7 +635,7 @@ def pomcp_tables(records: list[dict], pomcp: list[str], planned: int | None = No
             lost = [r["loss"] for r in by[(p, t)] if not r["agree"]]
             ref = paper.TABLE_III_POMCP_LOSS.get(n, {}).get(t)
             ours = f"{_mean(lost):.4f} / {max(lost):.4f}" if lost else "0 / 0"
-            ours = _mark(ours, len(by[(p, t)]), planned)
+            ours = _mark(ours, len(by[(p, t)]), _of(planned, p))
             cells.append(ours + (f" (paper {ref[0]:.4f} / {ref[1]:.4f})" if ref else ""))
         loss_rows.append([f"{n}", *cells])
     return [
@@ -621,7 +662,7 @@ def case2(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     stored = None if cover is None else cover.tasks(configs)
     if not rs and stored is not None:
         return _empty(title, meta, stored, "Case 2", cover)
-    planned = None if cover is None else cover.beliefs
+    planned = None if cover is None else cover.planned()
     n_h = len(cover.horizons) if cover is not None else 1
     bounds = sorted(
         {r["planner"].removeprefix("rtbss-") for r in rs if r["planner"].startswith("rtbss-")},
@@ -631,7 +672,7 @@ def case2(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
     figure.parent.mkdir(parents=True, exist_ok=True)
     medium = [r for r in rs if r["config"] == "2-medium"]
     fig_planners = ["exhaustive"] + [f"rtbss-{b}" for b in bounds]
-    runtime_fig2(medium, figure, fig_planners, _partial(medium, planned, n_h * len(fig_planners)))
+    runtime_fig2(medium, figure, fig_planners, _partial(medium, planned, n_h, fig_planners))
     lines = _header(title, meta, stored, cover)
     lines += ["## Table IV: RTBSS agreement with the optimal action", ""]
     hs = _horizons(rs, 2)
@@ -646,7 +687,7 @@ def case2(records: list[dict], meta: dict, folder: Path, cover: Coverage | None 
                     _mark(
                         _pct(by[(f"2-{d}", f"rtbss-{b}", t)]),
                         len(by[(f"2-{d}", f"rtbss-{b}", t)]),
-                        planned,
+                        _of(planned, f"rtbss-{b}"),
                     )
                     + (f" (paper {ref[t]:.1f}%)" if t in ref else "")
                     if by.get((f"2-{d}", f"rtbss-{b}", t))
