@@ -191,7 +191,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     print(f"wrote {path}")
     from mabsense.fast.simulate.study import reproduce_hook  # the closed loop (issue 14)
 
-    print(f"wrote {reproduce_hook(args, folder, workers=args.workers, scheduler=args.scheduler)}")
+    study = reproduce_hook(
+        args, folder, workers=args.workers, scheduler=args.scheduler, revision=revision
+    )
+    print(f"wrote {study}")
     if args.certify:
         from mabsense.fast.experiments.certify import certify_results
 

@@ -132,8 +132,12 @@ def run_study(
     workers: int = 1,
     scheduler: str | None = None,
     progress: bool = True,
+    revision: str | None = None,
 ) -> Path:
-    """Run (or resume) the study, store its episodes, write ``folder/closed_loop.md``."""
+    """Run (or resume) the study, store its episodes, write ``folder/closed_loop.md``.
+
+    ``revision``: the git revision to record (default: the checkout's now; ``mabsense
+    reproduce`` passes the one its run started at, before it wrote any report)."""
     import sys
 
     from mabsense.fast.experiments.store import ResultStore
@@ -149,7 +153,8 @@ def run_study(
             f"in {store.path}",
             file=sys.stderr,
         )
-        store.set_meta({"study": study.describe(), "command": command, "revision": git_revision()})
+        revision = revision or git_revision()
+        store.set_meta({"study": study.describe(), "command": command, "revision": revision})
         ep.run_jobs(todo, store, workers=workers, scheduler=scheduler, progress=progress)
     finally:
         store.close()
@@ -158,7 +163,12 @@ def run_study(
 
 
 def reproduce_hook(
-    args: argparse.Namespace, folder: Path, *, workers: int, scheduler: str | None
+    args: argparse.Namespace,
+    folder: Path,
+    *,
+    workers: int,
+    scheduler: str | None,
+    revision: str | None = None,
 ) -> Path:
     """The study of a ``mabsense reproduce`` run (its --full, --case, --seed, --results,
     --quiet), reported to ``folder``: --episodes episodes per case, else the study's
@@ -177,6 +187,7 @@ def reproduce_hook(
         workers=workers,
         scheduler=scheduler,
         progress=not args.quiet,
+        revision=revision,
     )
 
 
