@@ -334,10 +334,14 @@ def _git(*args: str) -> str:
 
 
 def git_revision() -> str:
-    """The short git revision of the package's checkout (with -dirty), or 'unknown'."""
+    """The short git revision of the package's checkout, or 'unknown'; with -dirty when a
+    tracked file outside reports/ differs from it (the generated reports do not count: a
+    run that writes one report must not mark the next report of the same run dirty)."""
     try:
         rev = _git("rev-parse", "--short", "HEAD")
-        dirty = _git("status", "--porcelain", "--untracked-files=no")
+        dirty = _git(
+            "status", "--porcelain", "--untracked-files=no", "--", ":/", ":(top,exclude)reports"
+        )
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return rev + ("-dirty" if dirty else "")
