@@ -20,6 +20,7 @@ import argparse
 import re
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -133,7 +134,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     problems: list[str] = []
     with tempfile.TemporaryDirectory(prefix="mabsense-verify-") as tmp:
         fresh = Path(tmp) / "reports"
+        start = time.perf_counter()
         _rerun_cases(Path(tmp) / "results.sqlite", fresh, args.workers)
+        print(f"verify: reran the case experiments in {time.perf_counter() - start:.0f} s")
         for name in ("case1.md", "case2.md"):
             problems += compare_reports(
                 (committed / name).read_text(), (fresh / name).read_text(), name
@@ -144,7 +147,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             seed, instances = recorded
             out = Path(tmp) / "theory.md"
             theory_run = ["theory", "--seed", str(seed), "--instances", str(instances)]
+            start = time.perf_counter()
             mabsense([*theory_run, "--out", str(out), "--no-store", "--quiet"])
+            print(f"verify: reran {' '.join(theory_run)} in {time.perf_counter() - start:.0f} s")
             problems += compare_reports(theory, out.read_text(), "theory.md")
     if problems:
         print(f"verify: {len(problems)} table cells differ; the first:\n  {problems[0]}")
