@@ -232,6 +232,22 @@ def exhaustive_root(km, prior: np.ndarray, x0: int) -> tuple[np.ndarray, np.ndar
 
 
 @njit(cache=True)
+def _scan_cells(km, p, t, touched, table, cells, n_cells, d, scratch):
+    """Enclose the sensing bounds of cells[:n_cells] at depth d into scratch[d, i] as
+    (s_lo, s_hi, r_lo, r_hi) (``cell_bounds``); returns the best lower end of the rewards,
+    max_i r_lo (the candidates of a greedy choice are the cells whose r_hi reaches it)."""
+    best_lo = -np.inf
+    for i in range(n_cells):
+        s_lo, s_hi, r_lo, r_hi = cell_bounds(km, p, t, touched, table, cells[i], d)
+        scratch[d, i, 0] = s_lo
+        scratch[d, i, 1] = s_hi
+        scratch[d, i, 2] = r_lo
+        scratch[d, i, 3] = r_hi
+        best_lo = max(best_lo, r_lo)
+    return best_lo
+
+
+@njit(cache=True)
 def _relaxed(km, p, t, touched, table, cells, n_cells, d, h, scratch, budget):
     """Enclosure of V^{pi_G}_h of the relaxation with the fixed action set cells[:n_cells].
 
@@ -242,17 +258,7 @@ def _relaxed(km, p, t, touched, table, cells, n_cells, d, h, scratch, budget):
     """
     if h == 0:
         return 0.0, 0.0
-    best_lo = -np.inf
-    for i in range(n_cells):
-        c = cells[i]
-        s_lo, s_hi, r_lo, r_hi = cell_bounds(km, p, t, touched, table, c, d)
-        scratch[d, i, 0], scratch[d, i, 1], scratch[d, i, 2], scratch[d, i, 3] = (
-            s_lo,
-            s_hi,
-            r_lo,
-            r_hi,
-        )
-        best_lo = max(best_lo, r_lo)
+    best_lo = _scan_cells(km, p, t, touched, table, cells, n_cells, d, scratch)
     out_lo, out_hi = np.inf, -np.inf
     first = True
     for i in range(n_cells):
@@ -335,17 +341,7 @@ def _difference(km, p, t, touched, table, cells, n_cells, x, d, h, scratch, qbuf
     """
     if h == 0:
         return 0.0, 0.0
-    best_lo = -np.inf
-    for i in range(n_cells):
-        c = cells[i]
-        s_lo, s_hi, r_lo, r_hi = cell_bounds(km, p, t, touched, table, c, d)
-        scratch[d, i, 0], scratch[d, i, 1], scratch[d, i, 2], scratch[d, i, 3] = (
-            s_lo,
-            s_hi,
-            r_lo,
-            r_hi,
-        )
-        best_lo = max(best_lo, r_lo)
+    best_lo = _scan_cells(km, p, t, touched, table, cells, n_cells, d, scratch)
     greedy, index, found = -1, -1, 0
     for i in range(n_cells):
         if scratch[d, i, 3] >= best_lo:
