@@ -307,23 +307,11 @@ def certify_results(
     """Certify a results folder (resumably) and write its certified report; the paths written."""
     from mabsense.fast.experiments.certified_report import write_certified_report
     from mabsense.fast.experiments.cli import reports_folder
-    from mabsense.fast.experiments.plan import from_description
-    from mabsense.fast.experiments.store import ResultStore
+    from mabsense.fast.experiments.store import stored_run
     from mabsense.options import UsageError
     from mabsense.reference.theory.report import git_revision
 
-    path = Path(results) / "results.sqlite"
-    if not path.exists():
-        raise UsageError(f"results: no stored results in {results} (run mabsense reproduce)")
-    store = ResultStore(path)
-    try:
-        meta = store.meta()
-        if "plan" not in meta:
-            raise UsageError(f"results: {path} records no plan")
-        plan = from_description(meta["plan"])
-        records = store.records(plan)
-    finally:
-        store.close()
+    plan, records, meta = stored_run(results)
     chosen = selection(plan, records, sample)
     certs = CertificateStore(Path(results) / "certificates.sqlite")
     try:

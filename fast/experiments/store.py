@@ -66,6 +66,7 @@ __all__ = [
     "StoreBusy",
     "StoreError",
     "StoreLock",
+    "stored_run",
     "validate_plan",
 ]
 
@@ -610,3 +611,27 @@ def _short(value: object) -> str:
         return f"{value[0]}-{value[-1]}"
     text = json.dumps(value)
     return text if len(text) <= 30 else text[:27] + "..."
+
+
+def stored_run(results: str | Path) -> tuple[Plan, list[dict], dict]:
+    """The plan, the records and the meta of the ``reproduce`` run stored in the folder
+    ``results``
+    (read-only use: ``certify --results``, ``certify --counterexamples``).
+
+    Raises :class:`mabsense.options.UsageError` (exit code 2) when the folder holds no
+    store or its store records no plan, and :class:`StoreError` for a damaged store.
+    """
+    from mabsense.options import UsageError
+
+    path = Path(results) / "results.sqlite"
+    if not path.exists():
+        raise UsageError(f"results: no stored results in {results} (run mabsense reproduce)")
+    store = ResultStore(path)
+    try:
+        meta = store.meta()
+        if "plan" not in meta:
+            raise UsageError(f"results: {path} records no plan")
+        plan = from_description(meta["plan"])
+        return plan, store.records(plan), meta
+    finally:
+        store.close()

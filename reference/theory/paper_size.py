@@ -302,22 +302,9 @@ def search(
 
 def cmd_search(args: argparse.Namespace) -> int:
     """``mabsense certify --results DIR --counterexamples [--out FOLDER]``."""
-    from mabsense.fast.experiments.plan import from_description
-    from mabsense.fast.experiments.store import ResultStore
-    from mabsense.options import UsageError
+    from mabsense.fast.experiments.store import stored_run
 
-    path = Path(args.results) / "results.sqlite"
-    if not path.exists():
-        raise UsageError(f"results: no stored results in {args.results} (run mabsense reproduce)")
-    store = ResultStore(path)
-    try:
-        meta = store.meta()
-        if "plan" not in meta:
-            raise UsageError(f"results: {path} records no plan")
-        plan = from_description(meta["plan"])
-        records = store.records(plan)
-    finally:
-        store.close()
+    plan, records, meta = stored_run(args.results)
     folder = Path(args.out) if args.out else DEFAULT_FOLDER
     summary = search(
         records, plan.seed, plan.configs, plan.beliefs, folder, progress=not args.quiet
