@@ -1,9 +1,9 @@
 """reports/case1.md and reports/case2.md, written from stored records alone.
 
-Every figure comes from the records of ``fast.experiments`` (``mabsense
-report`` regenerates both reports from a results folder without computing
-anything); the paper's own numbers come from ``fast.paper``.  Percentages
-carry 95% Wilson intervals (``fast.stats``).
+Every figure comes from the stored records of a run (fast/experiments/runner.py;
+``mabsense report`` regenerates both reports from a results folder without
+computing anything); the paper's own numbers come from fast/experiments/paper.py.
+Percentages carry 95% Wilson intervals (fast/experiments/stats.py).
 
 Conventions (also stated in the reports):
 

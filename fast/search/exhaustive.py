@@ -64,7 +64,7 @@ __all__ = ["SearchResult", "run_search", "search"]
 
 @dataclass(frozen=True)
 class SearchResult:
-    """What a tree search hands to ``fast.planners``: the root decision and its counts.
+    """What a tree search hands to ``fast/search/planners.py``: the root decision and its counts.
 
     ``trace`` is the recording run's Trace (None without ``record``); its rows[0]
     and best[0] describe the root.
