@@ -21,6 +21,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mabsense.cli import main
+from mabsense.fast.experiments.faults import DECIMALS  # the 7-digit example
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import pomcp
 from mabsense.fast.search.limits import MAX_DEPTH, check_search, search_memory
@@ -41,18 +42,6 @@ from mabsense.reference.relaxations import bounds
 EXAMPLE = Path(__file__).parent / "problems" / "two_cells_case1.json"
 #: Seconds after which a CLI call counts as hung.
 HANG = 120
-#: The issue's 7-digit two-cell example (reproduction 7).
-DECIMALS = {
-    "domain": "monitoring",
-    "grid": [2, 1],
-    "x0": 0,
-    "prior": [0.1234567, 0.7654321],
-    "sensed": {"p01": [0.1111111, 0.2222223], "p11": [0.9876543, 0.8765431]},
-    "unsensed": "stationary",
-    "q_minus": 0.0512345,
-    "q_plus": 0.0498765,
-    "gamma": 0.95,
-}
 
 
 @contextmanager
