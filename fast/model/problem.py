@@ -68,7 +68,10 @@ class SearchModel(NamedTuple):
     F^n({x}) of eqs. (4)-(5) and ``reach_list[x, n, :reach_size[x, n]]`` its sorted
     cells; F^h({x}) is the action set A-hat_{h-1} of the k-step relaxation with
     k = h - 1 (module ``bounds``).  The extra row x = M holds all cells for every
-    n (A-hat, the universal relaxation's action set).  ``stationary``:
+    n (A-hat, the universal relaxation's action set).  ``dist[x, c]`` is the graph
+    distance min{n <= T : c in F^n({x})} (T + 1 beyond T; x < M), the one table of
+    e_c = max(dist - 1, 0) in the Lagrangian bounds (fast/search/whittle.py,
+    fast/search/arms.py) and of the occupancy bound.  ``stationary``:
     every r_i is the identity, so a cell's reward does not depend on its age.
     """
 
@@ -80,6 +83,7 @@ class SearchModel(NamedTuple):
     reach: np.ndarray
     reach_list: np.ndarray
     reach_size: np.ndarray
+    dist: np.ndarray
     stationary: bool
     q_minus: float
     q_plus: float
@@ -293,6 +297,10 @@ class FactoredProblem:
         n_actions = (self.actions >= 0).sum(axis=1).astype(np.int64)
         actions = np.array(self.actions)
         reach, reach_list, reach_size = _reach_table(actions, n_actions, horizon)
+        m = self.cells
+        dist = np.full((m, m), horizon + 1, dtype=np.int64)
+        for n in range(horizon, -1, -1):  # the smallest n with c in F^n({x}) wins
+            dist[reach[:m, n]] = n
         return SearchModel(
             horizon=horizon,
             actions=actions,
@@ -302,6 +310,7 @@ class FactoredProblem:
             reach=reach,
             reach_list=reach_list,
             reach_size=reach_size,
+            dist=dist,
             stationary=self.stationary,
             q_minus=self.q_minus,
             q_plus=self.q_plus,

@@ -1,7 +1,7 @@
 """The k-step Lagrangian bound of fast/search/whittle.py on compact arm trees, at any grid size.
 
 Assumptions: a monitoring problem (fast/model/problem.py) with |Z| = 2; the lambda grid of
-fast/search/whittle.py (``LAMBDAS``, j * 3/4096, j = 0..1024).
+fast/search/arm.py (``LAMBDAS``, j * 3/4096, j = 0..1024).
 
 The bound is the ``whittle-k`` bound of fast/search/whittle.py and reference/whittle.py
 (eqs. L1-L2, valid by notes (i)-(iv) there): at a belief in cell x at depth d with
@@ -11,9 +11,10 @@ t = T - d decisions left,
     B_t(lambda) = lambda sum_{k<t} gamma^k + sum_{c: dist(x, c) <= t} gamma^{e_c} W_c(lambda),
 
 e_c = max(dist(x, c) - 1, 0), W_c cell c's single-arm value over its t - e_c steps after
-e_c forced rests, a tie between sensing and resting going to more plays (the same
-recursion and tie rule as fast/search/whittle.py's ``_subtree_pass``, so the same
-numbers: tests/test_anytime_arms.py compares them).  What differs is the storage.
+e_c forced rests, a tie between sensing and resting going to more plays (the arm of
+fast/search/arm.py, whose tree, recursion, tie rule and minimiser fast/search/whittle.py
+uses too, so the same numbers: tests/test_anytime_arms.py compares them).  What differs
+is the storage.
 fast/search/whittle.py allocates (3^T - 1) / 2 arm-tree nodes for every cell of the
 problem (M (3^T - 1) / 2 <= 4e6: 400 cells fit up to T = 8); here
 
@@ -24,9 +25,11 @@ problem (M (3^T - 1) / 2 <= 4e6: 400 cells fit up to T = 8); here
   (3^(T - first_c) - 1) / 2 nodes;
 * in Case 1 (every r_c the identity) a rest leaves the marginal unchanged, so the rest
   child is the same node with one step less: a tree has only the sensing branches
-  (2^(T - first_c) - 1 nodes) and one backward pass gives W_k at every node for every
-  k = 1..K steps left, with rest worth gamma W_{k-1} of the same node, exactly
-  ``_subtree_pass``'s recursion on the full tree.
+  (2^(T - first_c) - 1 nodes; ``arm.grow`` without rests) and one backward pass gives
+  W_k at every node for every k = 1..K steps left, with rest worth gamma W_{k-1} of the
+  same node (``arm.arm_pass`` with ``self_rest``), exactly the recursion on the full
+  tree, whose rest child holds the same belief (tests/test_arm.py
+  ``test_compact_case1_tree_equals_the_full_tree``).
 
 From the centre of the 20 x 20 grid at T = 10 that is 3.0e5 nodes in Case 2 and 1.7e4 in
 Case 1, instead of 1.2e7 (:func:`arm_tree_nodes`).  A cell untouched since the root is at
@@ -35,9 +38,9 @@ is at the node its observations lead to (:func:`sense_arm`, which the search cal
 touches the lazy belief).
 Values (W, N) of (node, steps, j) are cached in a direct-mapped table stamped per
 decision; the sum over the untouched cells in range of (x, t) is cached per j too
-(``agg``), so a belief pays for the cells its path changed only.  The minimum over j
-searches the sign change of the subgradient (B is convex; gallop from a warm start,
-then bisect) and returns min(B(j - 1), B(j)), as fast/search/whittle.py's ``_minimum``.
+(``agg``), so a belief pays for the cells its path changed only.  The minimum over j is
+``arm.grid_minimum`` (B is convex: the sign change of the subgradient, from a warm start)
+over :func:`_point`, the minimiser of fast/search/whittle.py.
 """
 
 from __future__ import annotations
@@ -51,16 +54,23 @@ from numba.experimental import structref
 
 from mabsense.fast.model.belief import (
     LazyBelief,
-    _likelihoods,
-    _posterior,
     likelihoods,
     posterior,
-    predicted_sensed,
     touch,
     untouch,
 )
-from mabsense.fast.model.information import TIE_TOLERANCE, sensing_information
-from mabsense.fast.search.whittle import LAMBDAS
+from mabsense.fast.search.arm import (
+    ARM_FIELDS,
+    CH_REST,
+    LAMBDAS,
+    arm_arrays,
+    arm_pass,
+    grid_index_below,
+    grid_minimum,
+    grow,
+    keep_largest,
+    register_bound_point,
+)
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
@@ -87,45 +97,29 @@ COMPACT_ABOVE = 1_000_000
 #: Where the planners of issue 13 compute ``whittle-k``: "auto" (here above COMPACT_ABOVE),
 #: "whittle" (fast/search/whittle.py) or "compact" (here).
 TREES = ("auto", "whittle", "compact")
-#: Children columns: rest, z = 0, z = 1 (-1: none).
-CH_REST = 0
 #: Log2 of the entries of the (node, steps, j) and (x, t, j) caches.
 CACHE_BITS = 18
 #: Slots of ``meta``: decision stamp, touched rows listed.
 M_DECISION, M_TOUCHED = 0, 1
 
-ARM_FIELDS = (
-    "horizon",
-    "gamma",
-    "stationary",
+#: Fields of an ArmState (see the class docstring): the arm trees' (arm.ARM_FIELDS),
+#: then the bound's.
+ARMS_FIELDS = (
+    *ARM_FIELDS,
     "lam",
     "total",
     "gpow",
     "dist",
     "reach_list",
     "reach_size",
-    "q_minus",
-    "q_plus",
-    "noise_minus",
-    "noise_plus",
-    "sensed",
-    "rest_power",
-    "depth",
-    "reward",
-    "eta",
-    "child",
-    "end",
     "cell_root",
     "node",
     "key",
     "value",
     "agg_key",
     "agg_value",
-    "scratch",
     "last_j",
     "touched",
-    "stack_i",
-    "stack_f",
     "meta",
 )
 
@@ -141,19 +135,21 @@ class ArmStateType(types.StructRef):
 class ArmState(structref.StructRefProxy):
     """Compact arm trees and caches of the k-step Lagrangian bound (module docstring).
 
-    Model: ``horizon`` T, ``gamma``, ``stationary``, ``lam`` (the grid), ``total[t]`` =
-    sum_{k<t} gamma^k, ``gpow[e]`` = gamma^e, ``dist`` (graph distance, T + 1 beyond T),
-    the reach tables, noise and chains of the SearchModel.  Trees (preorder ids, children
-    after parents, subtree of n = [n, end[n])): ``depth``, ``reward`` R, ``eta`` p(z),
-    ``child`` (rest, z = 0, z = 1); ``cell_root[c]`` (-1: no tree), ``node[c]`` the node of
-    the cell's current version in a search.  Caches: ``key``/``value`` ((node, steps, j)
-    -> W, N) and ``agg_key``/``agg_value`` ((x, t, j) -> sums), keys tagged with the
-    decision stamp; ``scratch`` the backward pass; ``last_j[x, t]`` the warm starts;
-    ``touched`` (cell, node, depth D, e) of the belief being bounded; ``meta`` M_* slots.
+    Model: ``horizon`` T, ``gamma``, ``lam`` (the grid), ``total[t]`` = sum_{k<t} gamma^k,
+    ``gpow[e]`` = gamma^e, ``dist`` (the SearchModel's graph distance, T + 1 beyond T), the
+    reach tables, noise and chains of the SearchModel.  Trees (the layout of
+    fast/search/arm.py, without rests in Case 1: ``self_rest`` = the problem is
+    stationary): ``depth``, ``reward`` R, ``eta`` p(z), ``child`` (rest, z = 0, z = 1),
+    ``end``; ``scratch`` the backward pass (every k in Case 1), ``stack_*`` the growth
+    stack (and :func:`_guess`'s list); ``cell_root[c]`` (-1: no tree), ``node[c]`` the
+    node of the cell's current version in a search.  Caches: ``key``/``value`` ((node,
+    steps, j) -> W, N) and ``agg_key``/``agg_value`` ((x, t, j) -> sums), keys tagged
+    with the decision stamp; ``last_j[x, t]`` the warm starts; ``touched`` (cell, node,
+    depth D, e) of the belief being bounded; ``meta`` M_* slots.
     """
 
 
-structref.define_proxy(ArmState, ArmStateType, list(ARM_FIELDS))
+structref.define_proxy(ArmState, ArmStateType, list(ARMS_FIELDS))
 
 
 def arm_tree_nodes(dist_from_x0: np.ndarray, horizon: int, stationary: bool) -> int:
@@ -166,15 +162,6 @@ def arm_tree_nodes(dist_from_x0: np.ndarray, horizon: int, stationary: bool) -> 
     return total
 
 
-def _distances(problem: FactoredProblem, horizon: int) -> np.ndarray:
-    model = problem.search_model(horizon)
-    m = problem.cells
-    dist = np.full((m, m), horizon + 1, dtype=np.int64)
-    for n in range(horizon, -1, -1):
-        dist[model.reach[:m, n]] = n
-    return dist
-
-
 def _new_state(
     problem: FactoredProblem, horizon: int, capacity: int, first_depth: int, cache_bits: int
 ) -> ArmState:
@@ -182,88 +169,28 @@ def _new_state(
     model = problem.search_model(horizon)
     m = problem.cells
     powers = problem.gamma ** np.arange(horizon + 1, dtype=np.float64)
-    total = np.concatenate(([0.0], np.cumsum(powers[:horizon])))
     size = 1 << cache_bits
     steps = horizon - max(first_depth, 0)
     scratch_rows = (1 << steps) if problem.stationary else (3**steps - 1) // 2
-    columns = horizon + 1 if problem.stationary else 1
-    return ArmState(
-        horizon,
-        problem.gamma,
-        problem.stationary,
-        np.array(LAMBDAS),
-        total,
-        powers,
-        _distances(problem, horizon),
-        model.reach_list,
-        model.reach_size,
-        model.q_minus,
-        model.q_plus,
-        model.noise_minus,
-        model.noise_plus,
-        model.sensed,
-        model.rest_power,
-        np.zeros(capacity, dtype=np.int64),
-        np.zeros(capacity),
-        np.zeros((capacity, 2)),
-        np.full((capacity, 3), -1, dtype=np.int64),
-        np.zeros(capacity, dtype=np.int64),
-        np.full(m, -1, dtype=np.int64),
-        np.full(m, -1, dtype=np.int64),
-        np.full(size, -1, dtype=np.int64),
-        np.zeros((size, 2)),
-        np.full(size, -1, dtype=np.int64),
-        np.zeros((size, 2)),
-        np.zeros((max(scratch_rows, 1), columns, 2)),
-        np.full((m, horizon + 1), -1, dtype=np.int64),
-        np.zeros((horizon + 2, 4), dtype=np.int64),
-        np.zeros((2 * horizon + 2, 4), dtype=np.int64),
-        np.zeros(2 * horizon + 2),
-        np.zeros(2, dtype=np.int64),
+    fields = arm_arrays(model, capacity, scratch_rows, problem.stationary, horizon)
+    fields.update(
+        lam=np.array(LAMBDAS),
+        total=np.concatenate(([0.0], np.cumsum(powers[:horizon]))),
+        gpow=powers,
+        dist=model.dist,
+        reach_list=model.reach_list,
+        reach_size=model.reach_size,
+        cell_root=np.full(m, -1, dtype=np.int64),
+        node=np.full(m, -1, dtype=np.int64),
+        key=np.full(size, -1, dtype=np.int64),
+        value=np.zeros((size, 2)),
+        agg_key=np.full(size, -1, dtype=np.int64),
+        agg_value=np.zeros((size, 2)),
+        last_j=np.full((m, horizon + 1), -1, dtype=np.int64),
+        touched=np.zeros((horizon + 2, 4), dtype=np.int64),
+        meta=np.zeros(2, dtype=np.int64),
     )
-
-
-@njit(cache=True)
-def _grow(s: ArmState, c: int, p: float, first: int, start: int) -> int:
-    """Append cell c's tree from depth ``first`` with the lazy state (p, age first)."""
-    horizon, si, sf = s.horizon, s.stack_i, s.stack_f
-    w01, w11 = s.sensed[c, 0], s.sensed[c, 1]
-    qm, qp = s.q_minus, s.q_plus
-    top, n = 1, start
-    si[0, 0], si[0, 1], si[0, 2], si[0, 3] = -1, 0, first, first  # parent, column, age, depth
-    sf[0] = p
-    while top > 0:
-        top -= 1
-        parent, column, age, d = si[top, 0], si[top, 1], si[top, 2], si[top, 3]
-        q = sf[top]
-        if parent >= 0:
-            s.child[parent, column] = n
-        sv = predicted_sensed(q, s.rest_power[c, age, 0], s.rest_power[c, age, 1], w01, w11)
-        s.depth[n] = d
-        s.reward[n] = sensing_information(sv, qm, qp, s.noise_minus, s.noise_plus)
-        e0, e1 = _likelihoods(sv, qm, qp)
-        s.eta[n, 0], s.eta[n, 1] = e0, e1
-        s.child[n, 0], s.child[n, 1], s.child[n, 2] = -1, -1, -1
-        if d + 1 < horizon:
-            for z in (1, 0):  # popped z = 0 first
-                e = e0 if z == 0 else e1
-                if e > 0.0:
-                    si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, 1 + z, 0, d + 1
-                    sf[top] = _posterior(sv, z, e, qm, qp)
-                    top += 1
-            if not s.stationary:
-                si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, CH_REST, age + 1, d + 1
-                sf[top] = q
-                top += 1
-        n += 1
-    for i in range(n - 1, start - 1, -1):
-        last = i + 1
-        for k in range(3):
-            ch = s.child[i, k]
-            if ch >= 0 and s.end[ch] > last:
-                last = s.end[ch]
-        s.end[i] = last
-    return n
+    return ArmState(*(fields[name] for name in ARMS_FIELDS))
 
 
 @njit(cache=True)
@@ -276,42 +203,8 @@ def _prepare(s: ArmState, p: np.ndarray, x0: int) -> None:
         if s.dist[x0, c] <= s.horizon:
             first = max(s.dist[x0, c] - 1, 0)
             s.cell_root[c] = s.node[c] = n
-            n = _grow(s, c, p[c], first, n)
+            n = grow(s, c, p[c], first, first, first, not s.self_rest, n)
     s.last_j[:, :] = -1
-
-
-@njit(cache=True, inline="always")
-def _choose(sense_w: float, sense_n: float, rest_w: float, rest_n: float) -> tuple[float, float]:
-    """fast/search/whittle.py's ``_choose``: the better of sensing and resting, a tie within
-    TIE_TOLERANCE to more plays."""
-    near = (sense_w >= rest_w - TIE_TOLERANCE) & (sense_n >= rest_n)
-    take = (sense_w > rest_w + TIE_TOLERANCE) | near
-    return (sense_w if take else rest_w), (sense_n if take else rest_n)
-
-
-@njit(cache=True)
-def _pass(s: ArmState, n0: int, lam: float) -> None:
-    """Backward pass over n0's subtree at lambda into scratch[n - n0, k] = (W_k, N_k).
-
-    Case 2: k = T - depth only (every node is full: the rest child carries the aging).
-    Case 1: every k = 1..T - depth, resting worth gamma (W_{k-1}, N_{k-1}) of the same node.
-    """
-    gamma, sc, horizon, one = s.gamma, s.scratch, s.horizon, not s.stationary
-    for n in range(s.end[n0] - 1, n0 - 1, -1):
-        i, left = n - n0, horizon - s.depth[n]
-        for k in range(left if one else 1, left + 1):
-            col, below = (0, 0) if one else (k, k - 1)
-            acc_w, acc_n, rw, rn = 0.0, 0.0, 0.0, 0.0
-            if k > 1:
-                for z in range(2):
-                    ch = s.child[n, 1 + z]
-                    if ch >= 0:
-                        acc_w += s.eta[n, z] * sc[ch - n0, below, 0]
-                        acc_n += s.eta[n, z] * sc[ch - n0, below, 1]
-                rest = s.child[n, CH_REST] - n0 if one else i  # Case 1: the same node
-                rw, rn = gamma * sc[rest, below, 0], gamma * sc[rest, below, 1]
-            w, nn = _choose(s.reward[n] - lam + acc_w * gamma, 1.0 + acc_n * gamma, rw, rn)
-            sc[i, col, 0], sc[i, col, 1] = w, nn
 
 
 @njit(cache=True, inline="always")
@@ -333,8 +226,8 @@ def _arm_value(s: ArmState, node: int, steps: int, j: int) -> tuple[float, float
     h = _slot(key, s.key.shape[0])
     if s.key[h] == key:
         return s.value[h, 0], s.value[h, 1]
-    _pass(s, node, s.lam[j])
-    if s.stationary:
+    arm_pass(s, node, s.lam[j])
+    if s.self_rest:
         for k in range(1, s.horizon - s.depth[node] + 1):
             kk = _value_key(s, node, k, j)
             hk = _slot(kk, s.key.shape[0])
@@ -348,7 +241,7 @@ def _arm_value(s: ArmState, node: int, steps: int, j: int) -> tuple[float, float
 @njit(cache=True, inline="always")
 def _node_at(s: ArmState, node: int, depth: int) -> int:
     """The node of the same version at ``depth`` (Case 2: follow rests; Case 1: itself)."""
-    if s.stationary:
+    if s.self_rest:
         return node
     while s.depth[node] < depth:
         node = s.child[node, CH_REST]
@@ -403,62 +296,27 @@ def _point(s: ArmState, x: int, t: int, j: int) -> tuple[float, float]:
     return value, slope
 
 
+register_bound_point(ArmStateType, _point)
+
+
 @njit(cache=True)
 def _minimum(s: ArmState, x: int, t: int, start: int) -> tuple[float, int]:
-    """(min_j B_t(lambda_j), j): the first j with subgradient > TIE_TOLERANCE, bracketed
-    by galloping from ``start`` and bisection; min(B(j - 1), B(j)) (B(0) at j = 0)."""
-    top = s.lam.shape[0] - 1
-    v, sl = _point(s, x, t, start)
-    if sl > TIE_TOLERANCE:
-        hi, v_hi, step = start, v, 1
-        while True:
-            if hi == 0:
-                return v_hi, 0
-            lo = max(hi - step, 0)
-            v_lo, s_lo = _point(s, x, t, lo)
-            if not s_lo > TIE_TOLERANCE:
-                break
-            hi, v_hi, step = lo, v_lo, 2 * step
-    else:
-        lo, v_lo, step = start, v, 1
-        while True:
-            if lo == top:
-                return v_lo, top
-            hi = min(lo + step, top)
-            v_hi, s_hi = _point(s, x, t, hi)
-            if s_hi > TIE_TOLERANCE:
-                break
-            lo, v_lo, step = hi, v_hi, 2 * step
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        v, sl = _point(s, x, t, mid)
-        if sl > TIE_TOLERANCE:
-            hi, v_hi = mid, v
-        else:
-            lo, v_lo = mid, v
-    if v_lo <= v_hi:
-        return v_lo, lo
-    return v_hi, hi
+    """(min_j B_t(lambda_j), j): the grid minimum (``arm.grid_minimum`` over :func:`_point`)."""
+    return grid_minimum(s, x, t, start)
 
 
 @njit(cache=True)
 def _guess(s: ArmState, x: int, d: int, t: int) -> int:
     """A warm start: the grid point below the t-th largest first-sensing reward R_c (at
-    depth d + e_c) of the cells in range (fast/search/whittle.py's ``_guess``)."""
-    top = s.stack_f  # the t largest rewards, decreasing
+    depth d + e_c) of the cells in range (``arm.grid_index_below``)."""
+    top = s.stack_f  # column 0: the t largest rewards, decreasing
     for k in range(t):
-        top[k] = -1.0
+        top[k, 0] = -1.0
     for i in range(s.reach_size[x, t]):
         c = s.reach_list[x, t, i]
         e = max(s.dist[x, c] - 1, 0)
-        r = s.reward[_node_at(s, s.node[c], d + e)]
-        k = t - 1
-        if r > top[k]:
-            while k > 0 and top[k - 1] < r:
-                top[k] = top[k - 1]
-                k -= 1
-            top[k] = r
-    return min(max(int(max(top[t - 1], 0.0) / s.lam[1]), 0), s.lam.shape[0] - 1)
+        keep_largest(top, t, s.reward[_node_at(s, s.node[c], d + e)])
+    return grid_index_below(top[t - 1, 0], s.lam, s.lam.shape[0] - 1)
 
 
 @njit(cache=True)
@@ -504,7 +362,7 @@ def arm_state(problem: FactoredProblem, belief: Belief, horizon: int) -> ArmStat
     Reuses the problem's state for ``horizon`` when its trees are large enough (caches are
     stamped per decision, so nothing is cleared).
     """
-    dist = _distances(problem, horizon)[belief.x]
+    dist = problem.search_model(horizon).dist[belief.x]
     needed = arm_tree_nodes(dist, horizon, problem.stationary)
     states = _STATES.setdefault(problem, {})
     s = states.get(horizon)

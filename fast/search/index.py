@@ -17,10 +17,13 @@ resting now are equally good:
     nu_k(q) = sup{ lambda in [-3/4, 3/4] : sense(q; lambda) >= rest(q; lambda) },
 
 found by :data:`BISECTIONS` bisection steps on the sign of Delta = sense - rest
-(:func:`arm_index`; resolution 1.5 / 2^32 nats).  In Case 1 (r_c = identity) a rest
+(:func:`arm_index`; resolution 1.5 / 2^32 nats).  The tree, the recursion (with its tie
+rule) and the bisection are those of the bound's arm, fast/search/arm.py (``grow``,
+``arm_pass``, ``indifference_charge``).  In Case 1 (r_c = identity) a rest
 never changes q, so W_k = max(0, S_k) with S_k the sensing value (by induction: a rest
 is worth gamma W_{k-1}(q) = gamma max(0, S_{k-1}) and S_{k-1} <= S_k), Delta >= 0 iff
-S_k >= 0, S_k decreases strictly in lambda (slope <= -1) and the bisection finds the
+S_k >= 0 (the tree's rest, gamma W_{k-1} of the same node, gives the same sign),
+S_k decreases strictly in lambda (slope <= -1) and the bisection finds the
 unique root: nu_k is the finite-horizon Gittins index (the best ratio of expected
 discounted information to expected discounted sensings over stopping times), nu_k >= R(q)
 and nu_1 = R(q).  With other rest chains (Case 2) an arm need not be indexable; the
@@ -66,12 +69,9 @@ from numba.experimental import structref
 
 from mabsense.fast.model.belief import (
     LazyBelief,
-    _likelihoods,
-    _posterior,
     check_belief,
     likelihoods,
     posterior,
-    predicted_sensed,
     touch,
     untouch,
 )
@@ -80,8 +80,8 @@ from mabsense.fast.model.information import (
     fill_memo,
     memo_lookup,
     root_belief,
-    sensing_information,
 )
+from mabsense.fast.search.arm import ARM_FIELDS, arm_arrays, grow, indifference_charge
 from mabsense.fast.search.arms import (
     ArmState,
     arm_row,
@@ -158,28 +158,9 @@ def check_lookahead(lookahead: object) -> int:
 
 # -- the single-cell trees and the index (numba) ---------------------------------------
 
-#: Fields of an IndexState (see the class docstring).
-INDEX_FIELDS = (
-    "horizon",
-    "lookahead",
-    "gamma",
-    "stationary",
-    "q_minus",
-    "q_plus",
-    "noise_minus",
-    "noise_plus",
-    "sensed",
-    "rest_power",
-    "value",
-    "stamp",
-    "node_r",
-    "node_e",
-    "node_child",
-    "node_w",
-    "stack_i",
-    "stack_f",
-    "counts",
-)
+#: Fields of an IndexState (see the class docstring): the arm tree's (arm.ARM_FIELDS),
+#: then the index cache's.
+INDEX_FIELDS = (*ARM_FIELDS, "lookahead", "value", "stamp", "counts")
 
 
 @structref.register
@@ -194,12 +175,12 @@ class IndexState(structref.StructRefProxy):
     """One decision's index cache and the scratch of one single-cell tree.
 
     Model (from the SearchModel, fast/model/problem.py): ``horizon`` T, ``lookahead`` H,
-    ``gamma``, ``stationary``, the noise, ``sensed`` and ``rest_power``.  Cache:
-    ``value[c, d]`` = nu of cell c at depth d, valid while ``stamp[c, d]`` = the cell's
-    LazyBelief version + 1 (versions are never reused within a decision).  Scratch: the
-    tree of :func:`_build_arm` (``node_r`` R, ``node_e`` p(z), ``node_child`` children
-    rest / z = 0 / z = 1 or -1, ``node_w`` W of a backward pass) and its stack.
-    ``counts[0]`` = indices computed.  Built by :func:`new_index_state`.
+    ``gamma``, the noise, ``sensed`` and ``rest_power``.  Cache: ``value[c, d]`` = nu of
+    cell c at depth d, valid while ``stamp[c, d]`` = the cell's LazyBelief version + 1
+    (versions are never reused within a decision).  Scratch: one cell's tree of at most H
+    steps in the layout of fast/search/arm.py (without rests in Case 1: ``self_rest``),
+    its backward pass (``scratch``) and growth stack.  ``counts[0]`` = indices computed.
+    Built by :func:`new_index_state`.
     """
 
 
@@ -216,109 +197,27 @@ def new_index_state(model: SearchModel, lookahead: int) -> IndexState:
     m, horizon = model.sensed.shape[0], model.horizon
     steps = min(check_lookahead(lookahead), horizon)
     capacity = _arm_capacity(steps, model.stationary)
-    return IndexState(
-        horizon,
-        steps,
-        model.gamma,
-        model.stationary,
-        model.q_minus,
-        model.q_plus,
-        model.noise_minus,
-        model.noise_plus,
-        model.sensed,
-        model.rest_power,
-        np.zeros((m, horizon)),
-        np.zeros((m, horizon), dtype=np.int64),
-        np.zeros(capacity),
-        np.zeros((capacity, 2)),
-        np.full((capacity, 3), -1, dtype=np.int64),
-        np.zeros(capacity),
-        np.zeros((2 * steps + 2, 4), dtype=np.int64),
-        np.zeros(2 * steps + 2),
-        np.zeros(1, dtype=np.int64),
+    fields = arm_arrays(model, capacity, capacity, model.stationary, steps)
+    fields.update(
+        lookahead=steps,
+        value=np.zeros((m, horizon)),
+        stamp=np.zeros((m, horizon), dtype=np.int64),
+        counts=np.zeros(1, dtype=np.int64),
     )
-
-
-@njit(cache=True)
-def _build_arm(ix: IndexState, c: int, p: float, age: int, steps: int) -> int:
-    """Cell c's single-cell tree over ``steps`` steps from the lazy state (p, age) (the
-    marginal is r_c^age(p)); returns its size.  Children have larger ids than parents.
-
-    Sensing at a node predicts s = w_c(r_c^age(p)) (``predicted_sensed``, the bits a
-    search computes), earns R(s) (eq. 10) and moves to the posteriors (p_z, age 0);
-    resting moves to (p, age + 1).  In Case 1 no rest child is built (W = max(0, S),
-    module docstring).
-    """
-    si, sf = ix.stack_i, ix.stack_f
-    w01, w11 = ix.sensed[c, 0], ix.sensed[c, 1]
-    qm, qp = ix.q_minus, ix.q_plus
-    top, n = 1, 0
-    si[0, 0], si[0, 1], si[0, 2], si[0, 3] = -1, 0, age, steps  # parent, column, age, steps
-    sf[0] = p
-    while top > 0:
-        top -= 1
-        parent, column, k_age, k = si[top, 0], si[top, 1], si[top, 2], si[top, 3]
-        q = sf[top]
-        if parent >= 0:
-            ix.node_child[parent, column] = n
-        s = predicted_sensed(q, ix.rest_power[c, k_age, 0], ix.rest_power[c, k_age, 1], w01, w11)
-        ix.node_r[n] = sensing_information(s, qm, qp, ix.noise_minus, ix.noise_plus)
-        e0, e1 = _likelihoods(s, qm, qp)
-        ix.node_e[n, 0], ix.node_e[n, 1] = e0, e1
-        ix.node_child[n, 0], ix.node_child[n, 1], ix.node_child[n, 2] = -1, -1, -1
-        if k > 1:
-            for z in range(2):
-                e = e0 if z == 0 else e1
-                if e > 0.0:
-                    si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, 1 + z, 0, k - 1
-                    sf[top] = _posterior(s, z, e, qm, qp)
-                    top += 1
-            if not ix.stationary:
-                si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, 0, k_age + 1, k - 1
-                sf[top] = q
-                top += 1
-        n += 1
-    return n
-
-
-@njit(cache=True)
-def _arm_delta(ix: IndexState, size: int, lam: float) -> float:
-    """Delta = sense - rest at the root of the tree built by _build_arm, at charge lambda
-    (one backward pass: W = max(sense, rest), and W = max(0, sense) in Case 1)."""
-    gamma, w = ix.gamma, ix.node_w
-    sense, rest = 0.0, 0.0
-    for n in range(size - 1, -1, -1):
-        sense = ix.node_r[n] - lam
-        for z in range(2):
-            ch = ix.node_child[n, 1 + z]
-            if ch >= 0:
-                sense += gamma * ix.node_e[n, z] * w[ch]
-        rest = 0.0
-        if not ix.stationary:
-            ch = ix.node_child[n, 0]
-            if ch >= 0:
-                rest = gamma * w[ch]
-        w[n] = max(sense, rest)
-    return sense - rest
+    return IndexState(*(fields[name] for name in INDEX_FIELDS))
 
 
 @njit(cache=True)
 def arm_index(ix: IndexState, c: int, p: float, age: int, steps: int) -> float:
-    """nu_steps of cell c at the lazy state (p, age) (module docstring), in nats."""
-    size = _build_arm(ix, c, p, age, steps)
+    """nu_steps of cell c at the lazy state (p, age) (module docstring), in nats.
+
+    Cell c's tree over ``steps`` steps (``arm.grow`` from depth T - steps; rests only
+    outside Case 1), then ``arm.indifference_charge`` on [LAMBDA_LO, LAMBDA_HI].
+    """
+    root = ix.horizon - steps
+    grow(ix, c, p, age, root, root, not ix.self_rest, 0)
     ix.counts[0] += 1
-    lo, hi = LAMBDA_LO, LAMBDA_HI
-    if _arm_delta(ix, size, hi) >= 0.0:
-        return hi
-    if _arm_delta(ix, size, lo) < 0.0:
-        return lo
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        if _arm_delta(ix, size, mid) >= 0.0:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    return indifference_charge(ix, steps, LAMBDA_LO, LAMBDA_HI, BISECTIONS)
 
 
 @njit(cache=True, inline="always")

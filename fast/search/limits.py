@@ -10,11 +10,12 @@ fast/model/information.py, fast/search/*.py):
 
 * the search model of one horizon: the reach masks and sorted lists of
   ``_reach_table``, (M + 1)(T + 1) M (1 + 8) + 8 (M + 1)(T + 1), the rest-chain
-  powers 16 M (T + 1), and the action table, its counts and the chains, 8 M D + 24 M;
+  powers 16 M (T + 1), the distance table 8 M^2, and the action table, its counts and
+  the chains, 8 M D + 24 M;
 * the lazy belief: five M x T arrays and the order table, 48 M (T + 1), and its
   stacks, 80 (T + 1);
 * RTBSS: the Whittle state, always allocated (its two-step scratch serves every
-  bound): the distance table 8 M^2 and 64 M (T + 1); with ``whittle``/``whittle-k``
+  bound): 64 M (T + 1); with ``whittle``/``whittle-k``
   also the arm trees, M (3^T - 1) / 2 + 1 nodes of 113 bytes (at most
   MAX_TREE_NODES, fast/search/whittle.py) and the caches, 2048 (M T + (M + 1)(T + 1)
   + T (T + 1));
@@ -122,11 +123,11 @@ def search_memory(
 
     m, width, n = problem.cells, problem.actions.shape[1], horizon + 1
     parts = {
-        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n + 8 * m * width + 24 * m,
+        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n + 8 * m * (m + width) + 24 * m,
         "belief": 48 * m * n + 80 * n,
     }
     if isinstance(settings, RTBSS):
-        parts["Whittle state"] = 8 * m * m + 64 * m * n
+        parts["Whittle state"] = 64 * m * n
         if settings.bound in ("whittle", "whittle-k"):
             if _whittle_nodes_log10(m, horizon) > 15:
                 parts["Whittle arm trees"] = 10**18  # far above any machine; refused

@@ -1108,9 +1108,6 @@ def _new_state(problem: FactoredProblem, horizon: int) -> OccupancyState:
     """A state for searches of ``horizon`` decisions (layers for depths 0..T-1)."""
     model = problem.search_model(horizon)
     m, t = problem.cells, horizon
-    dist = np.full((m, m), t + 1, dtype=np.int64)
-    for n in range(t, -1, -1):
-        dist[model.reach[:m, n]] = n
     gpow = problem.gamma ** np.arange(t + 1, dtype=np.float64)
     ints = lambda n: np.zeros(n, dtype=np.int64)  # noqa: E731
     return OccupancyState(
@@ -1125,7 +1122,7 @@ def _new_state(problem: FactoredProblem, horizon: int) -> OccupancyState:
         model.rest_power,
         model.actions,
         model.n_actions,
-        dist,
+        model.dist,
         model.stationary,
         np.zeros((t, N_HEAD), dtype=np.int64),
         np.zeros(t),

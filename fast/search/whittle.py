@@ -1,8 +1,11 @@
 """The Lagrangian (Whittle) upper bound of reference/whittle.py on factored float beliefs.
 
 Assumptions: a monitoring problem (fast/model/problem.py) with |Z| = 2; the lambda grid
-of the reference (:data:`LAMBDAS`, the float view of ``reference.whittle.lambda_grid(2)``;
-every point j * 3/4096 is a float exactly).
+of the reference (:data:`LAMBDAS` of fast/search/arm.py, the float view of
+``reference.whittle.lambda_grid(2)``; every point j * 3/4096 is a float exactly).  The
+single-cell arm (its tree, the recursion below, the tie rule, the minimiser over the
+grid) is fast/search/arm.py; this module holds the full trees of every cell and the
+caches of a search.
 
 The bound (reference/whittle.py, eqs. L1-L2).  At a belief in cell x with t
 remaining decisions, for every lambda
@@ -30,8 +33,8 @@ independent given the actions, Case 1 and Case 2 alike).  The bound used is
 the reference's ``LagrangianMinimum.grid_value``: any lambda gives a valid bound,
 so the grid minimum is one.  B is convex (note (v)), so its grid minimum sits at
 the first grid point with a positive subgradient or just before it
-(:func:`_minimum` gallops from a warm start to that sign change and narrows the
-bracket; it returns min(B(j - 1), B(j)) as the reference's bisection does).  In RTBSS
+(:func:`_minimum`: ``arm.grid_minimum`` over :func:`_point`, whose math note says why
+its result is the grid minimum, as the reference's bisection returns).  In RTBSS
 (fast/search/rtbss.py, fast/search/bounds.py) U enters as
 
     U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),
@@ -39,16 +42,17 @@ bracket; it returns min(B(j - 1), B(j)) as the reference's bisection does).  In 
 so U(b, a) >= Q*(b, a) and RTBSS with these bounds is exact (module ``rtbss``).
 
 How it is computed.  Per decision every cell gets its *arm tree* from the root
-belief: all its histories over the T steps (rest, or sense and observe z), in
-depth-first preorder so that a node's subtree is the contiguous index range
-[n, end[n]); in the k variant cell c is sensable only from depth
+belief (``arm.grow``, with rests): all its histories over the T steps (rest, or sense
+and observe z), in depth-first preorder so that a node's subtree is the contiguous
+index range [n, end[n]); in the k variant cell c is sensable only from depth
 max(d(x_0, c) - 1, 0) on, when the agent could first sense it.  Every belief of
 cell c that a search meets is a node of its tree (the lazy state (p, t) of
 fast/model/belief.py; RTBSS tracks it in ``node[c]``, :func:`sense_cell`), and W_c at
 depth D' (sensing allowed from D' on) is the value of the node reached from it by
 rests.  One backward pass over a subtree at lambda_j gives W and N at every node
-in it (:func:`_subtree_pass`); nodes with one or two steps left are evaluated in
-place from their ``tail`` row.  Lazily per grid index j, per decision:
+in it (``arm.arm_pass``); nodes with at most ``arm.SHORT_STEPS`` = 4 steps left are
+evaluated in place from their ``tail`` rows (``arm.short_value``, the same bits).
+Lazily per grid index j, per decision:
 
 * ``root[c, D', j]``: cells untouched since the root;
 * ``agg[x, t, j]`` = sum over the cells in range of gamma^{e_c} W_c(root version)
@@ -65,14 +69,15 @@ from the last minimiser found in the same cell with t left (the sibling's for
 z = 1), else from :func:`_guess`.  At t = 1 both variants have a closed form:
 B_1(lambda) = lambda + sum_c max(R_c - lambda, 0) is convex with minimum R_max on
 [R_2, R_max], so the grid minimum is at floor(R_max / step) or the next point
-(:func:`one_step_bound`, used by fast/search/bounds.py at h = 2, and
-:func:`_closed_form_plain1`).
+(``arm.grid_index_below``; :func:`one_step_bound`, used by fast/search/bounds.py at
+h = 2, and :func:`_closed_form_plain1`).
 
 Tests: tests/test_fast_whittle.py (``test_bound_equals_the_exact_grid_minimum``,
 ``test_search_bounds_equal_the_exact_ones``, ``test_search_bounds_at_five_steps``,
 ``test_closed_forms_with_tied_rewards``, ``test_one_cache_slot``,
 ``test_rtbss_whittle_is_optimal``, ``test_counterexamples``, ``test_the_6x6_grid``,
-``test_warm_start_does_not_change_the_minimum``, ``test_one_cell_by_hand``).
+``test_warm_start_does_not_change_the_minimum``, ``test_one_cell_by_hand``) and
+tests/test_arm.py (the arm module alone).
 """
 
 from __future__ import annotations
@@ -85,16 +90,24 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
-from mabsense.fast.model.belief import (
-    LazyBelief,
-    _likelihoods,
-    _posterior,
-    check_belief,
-    predicted_sensed,
+from mabsense.fast.model.belief import LazyBelief, check_belief
+from mabsense.fast.search.arm import (
+    ARM_FIELDS,
+    CH_REST,
+    LAMBDAS,
+    SHORT_STEPS,
+    arm_arrays,
+    arm_pass,
+    fill_tails,
+    grid_index_below,
+    grid_minimum,
+    grow,
+    keep_largest,
+    register_bound_point,
+    short_value,
 )
-from mabsense.fast.model.information import TIE_TOLERANCE, sensing_information
 from mabsense.reference.value_iteration import check_horizon
-from mabsense.reference.whittle import GRID_POINTS, lambda_grid
+from mabsense.reference.whittle import GRID_POINTS
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
@@ -112,9 +125,6 @@ __all__ = [
     "whittle_point",
 ]
 
-#: The reference's grid for |Z| = 2, lambda_j = j * (3/4) / 1024, as floats (exact).
-LAMBDAS = np.array([float(v) for v in lambda_grid(2)])
-LAMBDAS.flags.writeable = False
 #: The variants of reference/whittle.py.
 VARIANTS = ("plain", "k")
 #: Slots of ``meta``: decision id (stamps ``root`` and ``agg``), id offset of this
@@ -130,36 +140,22 @@ C_W, C_N, C_STAMP, C_TAG = 0, 1, 2, 3
 #: set 1 to evict at every collision).  A search meets few lambdas per (cell, depth) or
 #: (x, t), so this keeps the caches small enough to stay in cache (the grid would not).
 CACHE_SLOTS = 64
-#: Children columns of the arm trees: rest, z = 0, z = 1 (-1: none).
-CH_REST = 0
 #: Largest number of arm-tree nodes of a state (M (3^T - 1) / 2 at most).
 MAX_TREE_NODES = 4_000_000
 
-#: Fields of a WhittleState (see the class docstring).
+#: Fields of a WhittleState (see the class docstring): the arm trees' (arm.ARM_FIELDS),
+#: then the bound's.
 WHITTLE_FIELDS = (
-    "horizon",
+    *ARM_FIELDS,
     "k_variant",
-    "gamma",
     "lam",
     "total",
     "gpow",
     "dist",
-    "q_minus",
-    "q_plus",
-    "noise_minus",
-    "noise_plus",
-    "sensed",
-    "rest_power",
     "actions",
     "n_actions",
     "reach_list",
     "reach_size",
-    "depth",
-    "sensable",
-    "reward",
-    "eta",
-    "child",
-    "end",
     "tail",
     "cell_root",
     "root_chain",
@@ -167,10 +163,6 @@ WHITTLE_FIELDS = (
     "root",
     "agg",
     "slot",
-    "scratch_w",
-    "scratch_n",
-    "stack_i",
-    "stack_f",
     "touched",
     "touched_g",
     "last_j",
@@ -193,21 +185,21 @@ class WhittleState(structref.StructRefProxy):
 
     Model: ``horizon`` T, ``k_variant``, ``gamma``, ``lam`` (the grid),
     ``total[t]`` = sum_{k<t} gamma^k, ``gpow[e]`` = gamma^e, ``dist[x, c]`` the graph
-    distance (T + 1 beyond T), the noise, chains, rest powers and action and reach
-    tables of the SearchModel (fast/model/problem.py).
+    distance of the SearchModel (fast/model/problem.py; T + 1 beyond T), its noise,
+    chains, rest powers and action and reach tables.
 
-    Arm trees (one per cell, node ids in preorder; module docstring): ``depth``,
+    Arm trees (one per cell, with rests, the layout of fast/search/arm.py): ``depth``,
     ``sensable``, ``reward`` R and ``eta`` p(z) of sensing at the node, ``child``
     (rest, z = 0, z = 1), ``end`` (subtree range end), ``tail`` (the rows of
-    :func:`_fill_tails`); ``cell_root[c]`` the root node of cell c,
-    ``root_chain[c, D]`` its node at depth D by rests only, ``node[c]`` the node of
-    the cell's current version in a search.
+    ``arm.fill_tails``), ``scratch`` (a subtree pass, ``arm.arm_pass``), ``stack_*``
+    (``arm.grow``'s stack, and :func:`_guess`'s list), ``self_rest`` False;
+    ``cell_root[c]`` the root node of cell c, ``root_chain[c, D]`` its node at depth D
+    by rests only, ``node[c]`` the node of the cell's current version in a search.
 
     Caches ``root[c, D, k]``, ``agg[x, t, k]`` (row M: plain variant) and
     ``slot[s, D, k]``, k = j & ``slot_mask``: (W, N, stamp, j) in columns C_*,
     valid where stamp and j match (stamps: the decision id; for ``slot``, M_BASE +
-    the node).  ``scratch_*`` hold a subtree pass, ``stack_*`` the tree builder's
-    stack (and :func:`_guess`'s list), ``touched``/``touched_g`` the changed cells
+    the node).  ``touched``/``touched_g`` the changed cells
     of the belief being bounded and gamma^{e_c}, ``last_j[x, z, t]`` the warm
     starts, ``step_r`` the one-step rewards at a node's children (fast/search/bounds.py),
     ``meta`` the M_* slots.  Built by :func:`search_state`; a state for another
@@ -218,89 +210,16 @@ class WhittleState(structref.StructRefProxy):
 structref.define_proxy(WhittleState, WhittleStateType, list(WHITTLE_FIELDS))
 
 
-# -- arm trees -----------------------------------------------------------------
-
-
-@njit(cache=True)
-def _grow(ws: WhittleState, c: int, p: float, first: int, start: int) -> int:
-    """Append cell c's arm tree from P(Y_c = 1) = p at depth 0; returns the next free id.
-
-    A node at depth D holds the lazy state (p0, t0) of fast/model/belief.py, so its
-    s, R and p(z) are bit for bit those a search computes for the same belief
-    (``predicted_sensed`` with the (D - t0)-step rest table).  Children: the rest
-    child (same (p0, t0)) while D + 1 < T, and, when sensable (D >= ``first``), the
-    posteriors (p_z, D + 1) of the observations of positive probability.
-    """
-    horizon, si, sf = ws.horizon, ws.stack_i, ws.stack_f
-    w01, w11 = ws.sensed[c, 0], ws.sensed[c, 1]
-    top, n = 1, start
-    si[0, 0], si[0, 1], si[0, 2], si[0, 3] = -1, -1, 0, 0  # parent, column, t0, depth
-    sf[0, 0], sf[0, 1] = p, -1.0  # p0, the parent's s (a rest child with the same s
-    while top > 0:  # has the same reward: Case 1 computes no logarithm for it)
-        top -= 1
-        parent, column, t0, d = si[top, 0], si[top, 1], si[top, 2], si[top, 3]
-        p0, parent_s = sf[top, 0], sf[top, 1]
-        if parent >= 0:
-            ws.child[parent, column] = n
-        age = d - t0
-        s = predicted_sensed(p0, ws.rest_power[c, age, 0], ws.rest_power[c, age, 1], w01, w11)
-        ws.depth[n] = d
-        ws.sensable[n] = d >= first
-        if s == parent_s:
-            ws.reward[n] = ws.reward[parent]
-        else:
-            ws.reward[n] = sensing_information(
-                s, ws.q_minus, ws.q_plus, ws.noise_minus, ws.noise_plus
-            )
-        e0, e1 = _likelihoods(s, ws.q_minus, ws.q_plus)
-        ws.eta[n, 0], ws.eta[n, 1] = e0, e1
-        ws.child[n, 0], ws.child[n, 1], ws.child[n, 2] = -1, -1, -1
-        if d + 1 < horizon:
-            if d >= first:
-                for z in (1, 0):  # pushed first, popped last: preorder rest, z = 0, z = 1
-                    eta = e0 if z == 0 else e1
-                    if eta > 0.0:
-                        si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, 1 + z, d + 1, d + 1
-                        sf[top, 0] = _posterior(s, z, eta, ws.q_minus, ws.q_plus)
-                        sf[top, 1] = -1.0
-                        top += 1
-            si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, CH_REST, t0, d + 1
-            sf[top, 0], sf[top, 1] = p0, s
-            top += 1
-        n += 1
-    for i in range(n - 1, start - 1, -1):
-        last = i + 1
-        for k in range(3):
-            ch = ws.child[i, k]
-            if ch >= 0 and ws.end[ch] > last:
-                last = ws.end[ch]
-        ws.end[i] = last
-    return n
-
-
-@njit(cache=True)
-def _fill_tails(ws: WhittleState, n_nodes: int) -> None:
-    """tail[n] = (R or -inf if not sensable, p(z=0), p(z=1) or 0 without that child, and
-    for the nodes with two steps left R of the z = 0, z = 1 and rest children or -inf).
-
-    The rows that :func:`_twig_value` and :func:`_branch_value` read; the last node
-    of the arrays is a dummy worth 0 (row (-inf, 0, 0, -inf, -inf, -inf), set by
-    ``_new_state``) standing for a missing child.
-    """
-    horizon = ws.horizon
-    for n in range(n_nodes):
-        ws.tail[n, 0] = ws.reward[n] if ws.sensable[n] else -np.inf
-        for z in range(2):
-            ws.tail[n, 1 + z] = ws.eta[n, z] if ws.child[n, 1 + z] >= 0 else 0.0
-        if ws.depth[n] + 2 == horizon:
-            for column, k in ((3, 1), (4, 2), (5, CH_REST)):
-                ch = ws.child[n, k]
-                ws.tail[n, column] = ws.reward[ch] if ch >= 0 and ws.sensable[ch] else -np.inf
+# -- arm trees (fast/search/arm.py) --------------------------------------------
 
 
 @njit(cache=True)
 def _prepare(ws: WhittleState, p: np.ndarray, x0: int) -> None:
-    """Start a decision at marginals p in cell x0: new stamps, arm trees, warm starts."""
+    """Start a decision at marginals p in cell x0: new stamps, arm trees, warm starts.
+
+    Cell c's tree (``arm.grow``) starts at the root belief (p_c, age 0) at depth 0 and has
+    every rest child; in the k variant it is sensable from depth max(d(x0, c) - 1, 0) on.
+    """
     m, horizon = p.shape[0], ws.horizon
     ws.meta[M_DECISION] += 1
     ws.meta[M_BASE] += ws.depth.shape[0]
@@ -308,128 +227,39 @@ def _prepare(ws: WhittleState, p: np.ndarray, x0: int) -> None:
     for c in range(m):
         first = max(ws.dist[x0, c] - 1, 0) if ws.k_variant else 0
         ws.cell_root[c] = n
-        n = _grow(ws, c, p[c], first, n)
+        n = grow(ws, c, p[c], 0, 0, first, True, n)
         node = ws.cell_root[c]
         for d in range(horizon):
             ws.root_chain[c, d] = node
             if d + 1 < horizon:
                 node = ws.child[node, CH_REST]
         ws.node[c] = ws.cell_root[c]
-    _fill_tails(ws, n)
+    fill_tails(ws, 0, n)
     ws.last_j[:, :, :] = -1
     ws.meta[M_TOUCHED] = 0
-
-
-@njit(cache=True, inline="always")
-def _choose(sense_w: float, sense_n: float, rest_w: float, rest_n: float) -> tuple[float, float]:
-    """The better of sensing and resting, (W, N); a tie within TIE_TOLERANCE to more plays.
-
-    Written with selects and no branch (the choice is data-dependent and often flips).
-    """
-    near = (sense_w >= rest_w - TIE_TOLERANCE) & (sense_n >= rest_n)
-    take = (sense_w > rest_w + TIE_TOLERANCE) | near
-    return (sense_w if take else rest_w), (sense_n if take else rest_n)
-
-
-@njit(cache=True, inline="always")
-def _leaf_value(lam: float, r: float) -> tuple[float, float]:
-    """(W, N) of a node with one step left: sensing earns r - lambda (r = -inf: not sensable)."""
-    return _choose(r - lam, 1.0, 0.0, 0.0)
-
-
-@njit(cache=True, inline="always")
-def _twig_value(lam: float, gamma: float, tail: np.ndarray, n: int) -> tuple[float, float]:
-    """(W, N) of node n with two steps left from its row of ``tail`` (R, p(z=0), p(z=1),
-    the z children's and the rest child's R); the arithmetic of :func:`_subtree_pass`.
-
-    Branch-free, so reading ``tail`` costs no reference count (fast/model/belief.py notes).
-    """
-    r, e0, e1 = tail[n, 0], tail[n, 1], tail[n, 2]
-    w0, n0 = _leaf_value(lam, tail[n, 3])
-    w1, n1 = _leaf_value(lam, tail[n, 4])
-    rw, rn = _leaf_value(lam, tail[n, 5])
-    sense_w = r - lam + (e0 * w0 + e1 * w1) * gamma
-    return _choose(sense_w, 1.0 + (e0 * n0 + e1 * n1) * gamma, gamma * rw, gamma * rn)
-
-
-@njit(cache=True, inline="always")
-def _branch_value(
-    lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int
-) -> tuple[float, float]:
-    """(W, N) of node n with three steps left, from the twigs below it (as
-    :func:`_twig_value`); a missing child is the dummy last node, worth 0."""
-    dummy = tail.shape[0] - 1
-    c0, c1 = child[n, 1], child[n, 2]
-    w0, n0 = _twig_value(lam, gamma, tail, c0 if c0 >= 0 else dummy)
-    w1, n1 = _twig_value(lam, gamma, tail, c1 if c1 >= 0 else dummy)
-    rw, rn = _twig_value(lam, gamma, tail, child[n, CH_REST])
-    r, e0, e1 = tail[n, 0], tail[n, 1], tail[n, 2]
-    sense_w = r - lam + (e0 * w0 + e1 * w1) * gamma
-    return _choose(sense_w, 1.0 + (e0 * n0 + e1 * n1) * gamma, gamma * rw, gamma * rn)
-
-
-@njit(cache=True, inline="always")
-def _bough_value(
-    lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int
-) -> tuple[float, float]:
-    """(W, N) of node n with four steps left, from the three-step nodes below it (as
-    :func:`_branch_value`)."""
-    dummy = tail.shape[0] - 1
-    c0, c1 = child[n, 1], child[n, 2]
-    w0, n0 = _branch_value(lam, gamma, tail, child, c0 if c0 >= 0 else dummy)
-    w1, n1 = _branch_value(lam, gamma, tail, child, c1 if c1 >= 0 else dummy)
-    rw, rn = _branch_value(lam, gamma, tail, child, child[n, CH_REST])
-    r, e0, e1 = tail[n, 0], tail[n, 1], tail[n, 2]
-    sense_w = r - lam + (e0 * w0 + e1 * w1) * gamma
-    return _choose(sense_w, 1.0 + (e0 * n0 + e1 * n1) * gamma, gamma * rw, gamma * rn)
-
-
-@njit(cache=True)
-def _subtree_pass(ws: WhittleState, n0: int, lam: float) -> None:
-    """W and N at lambda of every node of n0's subtree, into scratch[n - n0] (eq. L2).
-
-    Backward over the preorder range (children have larger ids): rest is worth
-    gamma W(rest child) (0 without one), sensing R - lambda + gamma sum_z p(z) W(z child),
-    allowed where ``sensable``; a tie within TIE_TOLERANCE goes to more plays N.
-    """
-    gamma, sw, sn = ws.gamma, ws.scratch_w, ws.scratch_n
-    for n in range(ws.end[n0] - 1, n0 - 1, -1):
-        rest = ws.child[n, CH_REST]
-        rw, rn = 0.0, 0.0
-        if rest >= 0:
-            rw, rn = gamma * sw[rest - n0], gamma * sn[rest - n0]
-        if ws.sensable[n]:
-            acc_w, acc_n = 0.0, 0.0
-            for z in range(2):
-                ch = ws.child[n, 1 + z]
-                if ch >= 0:
-                    acc_w += ws.eta[n, z] * sw[ch - n0]
-                    acc_n += ws.eta[n, z] * sn[ch - n0]
-            rw, rn = _choose(ws.reward[n] - lam + acc_w * gamma, 1.0 + acc_n * gamma, rw, rn)
-        sw[n - n0], sn[n - n0] = rw, rn
 
 
 @njit(cache=True)
 def _fill_root(ws: WhittleState, c: int, d: int, j: int) -> None:
     """root[c, D, j] for D = d..T-1 (one pass over the depth-d node's subtree)."""
     n0 = ws.root_chain[c, d]
-    _subtree_pass(ws, n0, ws.lam[j])
+    arm_pass(ws, n0, ws.lam[j])
     stamp, k = float(ws.meta[M_DECISION]), j & ws.slot_mask
     for dd in range(d, ws.horizon):
         n = ws.root_chain[c, dd]
-        ws.root[c, dd, k, C_W] = ws.scratch_w[n - n0]
-        ws.root[c, dd, k, C_N] = ws.scratch_n[n - n0]
+        ws.root[c, dd, k, C_W] = ws.scratch[n - n0, 0, 0]
+        ws.root[c, dd, k, C_N] = ws.scratch[n - n0, 0, 1]
         ws.root[c, dd, k, C_STAMP], ws.root[c, dd, k, C_TAG] = stamp, j
 
 
 @njit(cache=True)
 def _fill_slot(ws: WhittleState, slot: int, n0: int, d: int, j: int) -> None:
     """slot[slot, D, j] for D = d..T-1, n0 the node at depth d of the version."""
-    _subtree_pass(ws, n0, ws.lam[j])
+    arm_pass(ws, n0, ws.lam[j])
     base, n, k = ws.meta[M_BASE], n0, j & ws.slot_mask
     for dd in range(d, ws.horizon):
-        ws.slot[slot, dd, k, C_W] = ws.scratch_w[n - n0]
-        ws.slot[slot, dd, k, C_N] = ws.scratch_n[n - n0]
+        ws.slot[slot, dd, k, C_W] = ws.scratch[n - n0, 0, 0]
+        ws.slot[slot, dd, k, C_N] = ws.scratch[n - n0, 0, 1]
         ws.slot[slot, dd, k, C_STAMP], ws.slot[slot, dd, k, C_TAG] = base + n, j
         if dd + 1 < ws.horizon:
             n = ws.child[n, CH_REST]
@@ -439,8 +269,9 @@ def _fill_slot(ws: WhittleState, slot: int, n0: int, d: int, j: int) -> None:
 def _fill_agg(ws: WhittleState, row: int, x: int, t: int, j: int) -> None:
     """agg[row, t, j]: sum_c gamma^{e_c} (W_c, N_c) of the root versions (docstring).
 
-    Nodes with one, two or three steps left are evaluated in place from ``tail`` (a
-    few flops on rows that stay in cache), deeper ones by a cached subtree pass.
+    Nodes with at most SHORT_STEPS steps left are evaluated in place from ``tail``
+    (``arm.short_value``: a few flops on rows that stay in cache), deeper ones by a
+    cached subtree pass.
     """
     d, horizon, lam, gamma = ws.horizon - t, ws.horizon, ws.lam[j], ws.gamma
     stamp, k = float(ws.meta[M_DECISION]), j & ws.slot_mask
@@ -452,14 +283,8 @@ def _fill_agg(ws: WhittleState, row: int, x: int, t: int, j: int) -> None:
         e = max(ws.dist[x, c] - 1, 0) if k_variant else 0
         dd = d + e
         node = ws.root_chain[c, dd]
-        if dd + 1 == horizon:
-            cw, cn = _leaf_value(lam, ws.tail[node, 0])
-        elif dd + 2 == horizon:
-            cw, cn = _twig_value(lam, gamma, ws.tail, node)
-        elif dd + 3 == horizon:
-            cw, cn = _branch_value(lam, gamma, ws.tail, ws.child, node)
-        elif dd + 4 == horizon:
-            cw, cn = _bough_value(lam, gamma, ws.tail, ws.child, node)
+        if dd + SHORT_STEPS >= horizon:
+            cw, cn = short_value(lam, gamma, ws.tail, ws.child, node, horizon - dd)
         else:
             if ws.root[c, dd, k, C_STAMP] != stamp or ws.root[c, dd, k, C_TAG] != j:
                 _fill_root(ws, c, dd, j)
@@ -489,18 +314,9 @@ def _point(ws: WhittleState, x: int, t: int, j: int) -> tuple[float, float]:
         c, node = ws.touched[i, TC_CELL], ws.touched[i, TC_NODE]
         slot, d = ws.touched[i, TC_SLOT], ws.touched[i, TC_DEPTH]
         old = ws.root_chain[c, d]
-        if d + 1 == horizon:
-            w, n = _leaf_value(lam, ws.tail[node, 0])
-            w0, n0 = _leaf_value(lam, ws.tail[old, 0])
-        elif d + 2 == horizon:
-            w, n = _twig_value(lam, gamma, ws.tail, node)
-            w0, n0 = _twig_value(lam, gamma, ws.tail, old)
-        elif d + 3 == horizon:
-            w, n = _branch_value(lam, gamma, ws.tail, ws.child, node)
-            w0, n0 = _branch_value(lam, gamma, ws.tail, ws.child, old)
-        elif d + 4 == horizon:
-            w, n = _bough_value(lam, gamma, ws.tail, ws.child, node)
-            w0, n0 = _bough_value(lam, gamma, ws.tail, ws.child, old)
+        if d + SHORT_STEPS >= horizon:
+            w, n = short_value(lam, gamma, ws.tail, ws.child, node, horizon - d)
+            w0, n0 = short_value(lam, gamma, ws.tail, ws.child, old, horizon - d)
         else:
             if ws.slot[slot, d, k, C_STAMP] != base + node or ws.slot[slot, d, k, C_TAG] != j:
                 _fill_slot(ws, slot, node, d, j)
@@ -514,59 +330,14 @@ def _point(ws: WhittleState, x: int, t: int, j: int) -> tuple[float, float]:
     return value, slope
 
 
+register_bound_point(WhittleStateType, _point)
+
+
 @njit(cache=True)
 def _minimum(ws: WhittleState, x: int, t: int, start: int) -> tuple[float, int]:
-    """(min_j B_t(lambda_j), the j attaining it) from the warm start ``start``.
-
-    Finds the first j with subgradient > TIE_TOLERANCE (subgradients do not
-    decrease; the last grid point has slope total[t] > 0, reference note (vi)) and
-    returns the smaller of B(j - 1) and B(j) (B(0) if j = 0), as the reference's
-    bisection does.  Search: gallop from ``start`` (steps 1, 2, 4, ...) to a sign
-    change; then, in the bracket lo < j <= hi, probe the two grid points around
-    where the supporting lines at lo and hi meet (B is piecewise linear, so near
-    the minimum this is usually exact), bisecting instead whenever a step fails to
-    halve the bracket.  Every probe keeps the bracket valid, so the result is the
-    grid minimum whatever the warm start (``test_warm_start_does_not_change_the_minimum``).
-    """
-    top, step_lam = ws.lam.shape[0] - 1, ws.lam[1]
-    v, s = _point(ws, x, t, start)
-    if s > TIE_TOLERANCE:
-        hi, v_hi, s_hi, step = start, v, s, 1
-        while True:
-            if hi == 0:
-                return v_hi, 0
-            lo = max(hi - step, 0)
-            v_lo, s_lo = _point(ws, x, t, lo)
-            if not s_lo > TIE_TOLERANCE:
-                break
-            hi, v_hi, s_hi, step = lo, v_lo, s_lo, 2 * step
-    else:
-        lo, v_lo, s_lo, step = start, v, s, 1
-        while True:
-            hi = min(lo + step, top)
-            v_hi, s_hi = _point(ws, x, t, hi)
-            if s_hi > TIE_TOLERANCE or hi == top:
-                break
-            lo, v_lo, s_lo, step = hi, v_hi, s_hi, 2 * step
-    kelley = True
-    while hi - lo > 1:
-        width = hi - lo
-        if kelley:  # where the lines v_lo + s_lo (l - l_lo) and v_hi + s_hi (l - l_hi) meet
-            meet = (v_hi - v_lo + s_lo * ws.lam[lo] - s_hi * ws.lam[hi]) / (s_lo - s_hi)
-            first = min(max(int(meet / step_lam), lo + 1), hi - 1)
-        else:
-            first = (lo + hi) // 2
-        for probe in range(first, first + 2 if kelley else first + 1):
-            if lo < probe < hi:
-                v, s = _point(ws, x, t, probe)
-                if s > TIE_TOLERANCE:
-                    hi, v_hi, s_hi = probe, v, s
-                else:
-                    lo, v_lo, s_lo = probe, v, s
-        kelley = 2 * (hi - lo) <= width
-    if v_lo <= v_hi:
-        return v_lo, lo
-    return v_hi, hi
+    """(min_j B_t(lambda_j), the j attaining it) from the warm start ``start``: the grid
+    minimum (``arm.grid_minimum`` over :func:`_point`)."""
+    return grid_minimum(ws, x, t, start)
 
 
 # -- bounds inside a search ----------------------------------------------------
@@ -617,7 +388,7 @@ def _closed_form_plain1(ws: WhittleState, b: LazyBelief, a: int, d: int) -> floa
         if b.version[c] == 0 and c != a:
             r_max = max(r_max, b.root_r[c, d])
             break
-    j = min(max(int(r_max / ws.lam[1]), 0), ws.lam.shape[0] - 2)
+    j = grid_index_below(r_max, ws.lam, ws.lam.shape[0] - 2)
     v0 = _point(ws, a, 1, j)[0]
     v1 = _point(ws, a, 1, j + 1)[0]
     return min(v0, v1)
@@ -626,8 +397,8 @@ def _closed_form_plain1(ws: WhittleState, b: LazyBelief, a: int, d: int) -> floa
 @njit(cache=True)
 def _guess(ws: WhittleState, b: LazyBelief, x: int, d: int, t: int) -> int:
     """A warm start for the minimiser: the grid point below the t-th largest reward
-    R_c (sensing c at depth d + e_c) over the cells in range (each of t plays goes
-    to a different cell; measured within a grid step of the minimiser in most cases).
+    R_c (sensing c at depth d + e_c) over the cells in range (``arm.grid_index_below``;
+    measured within a grid step of the minimiser in most cases).
     ``touched`` must be listed, the sensed cell last (their nodes replace the root
     versions).  Used where no earlier minimiser for (x, z, t) is known.
     """
@@ -646,13 +417,8 @@ def _guess(ws: WhittleState, b: LazyBelief, x: int, d: int, t: int) -> int:
             r = ws.reward[ws.root_chain[c, d + e]]
         else:
             r = ws.reward[ws.touched[i - size, TC_NODE]]
-        k = t - 1
-        if r > top[k, 0]:
-            while k > 0 and top[k - 1, 0] < r:
-                top[k, 0] = top[k - 1, 0]
-                k -= 1
-            top[k, 0] = r
-    return min(max(int(max(top[t - 1, 0], 0.0) / ws.lam[1]), 0), ws.lam.shape[0] - 1)
+        keep_largest(top, t, r)
+    return grid_index_below(top[t - 1, 0], ws.lam, ws.lam.shape[0] - 1)
 
 
 @njit(cache=True)
@@ -710,7 +476,7 @@ def one_step_bound(ws: WhittleState, j: int, z: int, n: int) -> float:
     top = 0.0
     for i in range(n):
         top = max(top, ws.step_r[j, z, i])
-    k = min(max(int(top / ws.lam[1]), 0), ws.lam.shape[0] - 2)
+    k = grid_index_below(top, ws.lam, ws.lam.shape[0] - 2)
     best = np.inf
     for jj in range(k, k + 2):
         lam = ws.lam[jj]
@@ -775,63 +541,44 @@ def _new_state(problem: FactoredProblem, horizon: int, variant: str | None) -> W
     if slots & (slots - 1):
         raise ValueError(f"CACHE_SLOTS: expected a power of 2, got {slots}")
     per_cell = (3**horizon - 1) // 2 if variant is not None else 0
-    capacity = m * per_cell + 1  # and the dummy node (_fill_tails)
+    capacity = m * per_cell + 1  # and the dummy node (arm.fill_tails)
     if capacity > MAX_TREE_NODES:
         raise ValueError(
             f"horizon: the arm trees of {m} cells at T = {horizon} would have {capacity} nodes "
             f"(at most {MAX_TREE_NODES}); the Whittle bounds grow as 3^T per cell"
         )
-    dist = np.full((m, m), horizon + 1, dtype=np.int64)
-    for n in range(horizon, -1, -1):
-        dist[model.reach[:m, n]] = n
-    gamma = problem.gamma
-    powers = gamma ** np.arange(horizon + 1, dtype=np.float64)
-    total = np.concatenate(([0.0], np.cumsum(powers[:horizon])))
+    powers = problem.gamma ** np.arange(horizon + 1, dtype=np.float64)
     width = model.actions.shape[1]
-    tail = np.zeros((capacity, 6))
-    tail[-1] = (-np.inf, 0.0, 0.0, -np.inf, -np.inf, -np.inf)
-    return WhittleState(
-        horizon,
-        variant == "k",
-        gamma,
-        np.array(LAMBDAS),
-        total,
-        powers,
-        dist,
-        model.q_minus,
-        model.q_plus,
-        model.noise_minus,
-        model.noise_plus,
-        model.sensed,
-        model.rest_power,
-        model.actions,
-        model.n_actions,
-        model.reach_list,
-        model.reach_size,
-        np.zeros(capacity, dtype=np.int64),
-        np.zeros(capacity, dtype=np.bool_),
-        np.zeros(capacity),
-        np.zeros((capacity, 2)),
-        np.zeros((capacity, 3), dtype=np.int64),
-        np.zeros(capacity, dtype=np.int64),
-        tail,
-        np.zeros(m, dtype=np.int64),
-        np.zeros((m, horizon), dtype=np.int64),
-        np.zeros(m, dtype=np.int64),
-        np.full((m, horizon, slots, 4), -1.0),
-        np.full((m + 1, horizon + 1, slots, 4), -1.0),
-        np.full((horizon + 1, horizon, slots, 4), -1.0),
-        np.zeros(per_cell),
-        np.zeros(per_cell),
-        np.zeros((2 * horizon + 2, 4), dtype=np.int64),
-        np.zeros((2 * horizon + 2, 2)),
-        np.zeros((horizon + 2, 4), dtype=np.int64),
-        np.zeros(horizon + 2),
-        np.zeros((m, 2, horizon + 1), dtype=np.int64),
-        max(slots - 1, 0),
-        np.zeros((width, 2, width)),
-        np.zeros(3, dtype=np.int64),
+    fields = arm_arrays(model, capacity, per_cell, False, horizon)
+    n_obs = fields["eta"].shape[1]
+    tail = np.zeros((capacity, 2 * n_obs + 2))
+    tail[-1] = -np.inf  # the dummy: never sensable, no children (eta 0)
+    tail[-1, 1 : 1 + n_obs] = 0.0
+    fields.update(
+        k_variant=variant == "k",
+        lam=np.array(LAMBDAS),
+        total=np.concatenate(([0.0], np.cumsum(powers[:horizon]))),
+        gpow=powers,
+        dist=model.dist,
+        actions=model.actions,
+        n_actions=model.n_actions,
+        reach_list=model.reach_list,
+        reach_size=model.reach_size,
+        tail=tail,
+        cell_root=np.zeros(m, dtype=np.int64),
+        root_chain=np.zeros((m, horizon), dtype=np.int64),
+        node=np.zeros(m, dtype=np.int64),
+        root=np.full((m, horizon, slots, 4), -1.0),
+        agg=np.full((m + 1, horizon + 1, slots, 4), -1.0),
+        slot=np.full((horizon + 1, horizon, slots, 4), -1.0),
+        touched=np.zeros((horizon + 2, 4), dtype=np.int64),
+        touched_g=np.zeros(horizon + 2),
+        last_j=np.zeros((m, 2, horizon + 1), dtype=np.int64),
+        slot_mask=max(slots - 1, 0),
+        step_r=np.zeros((width, 2, width)),
+        meta=np.zeros(3, dtype=np.int64),
     )
+    return WhittleState(*(fields[name] for name in WHITTLE_FIELDS))
 
 
 #: States kept per problem (weakly) and (horizon, k variant): the caches are
