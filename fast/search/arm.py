@@ -1,10 +1,12 @@
 """One cell's arm of the Lagrangian (Whittle) bound: its tree, its value at lambda, the minimiser.
 
 Assumptions: a monitoring problem (fast/model/problem.py) whose cells are independent
-given the actions (reference/whittle.py, note (i)); |Z| is read from the trees' arrays
-(``eta.shape[1]``, 2 today); a cell's belief is the lazy state (q, age) of
-fast/model/belief.py, read only through the cell helpers below (:func:`cell_predict`,
-:func:`cell_observe`, :func:`cell_posterior`, :func:`cell_reward`).
+given the actions (reference/whittle.py, note (i)); |Z| is the model's ``observations``
+(2 today: :func:`cell_observe` and :func:`cell_posterior` are the binary sensor of eq.
+12), and the walk reads it off the trees' arrays (``eta.shape[1]``); a cell's belief is
+the lazy state (q, age) of fast/model/belief.py, read only through the cell helpers
+below (:func:`cell_predict`, :func:`cell_observe`, :func:`cell_posterior`,
+:func:`cell_reward`: predict, likelihood, posterior, reward).
 
 This module is the single-arm problem (reference/whittle.py, eq. L2) once, for its three
 users: fast/search/whittle.py (full trees inside RTBSS and the anytime planner),
@@ -62,9 +64,11 @@ it returns (min_j B_t(lambda_j), a j attaining it).  Why
 that is the grid minimum: B is convex (note (v)), so its left derivatives do not
 decrease along the grid, and the last grid point has slope sum_k gamma^k > 0 (note
 (vi)).  Let j* be the first grid index with slope > TIE_TOLERANCE.  For i < j* the
-slope at lambda_i is <= 0 (up to the tolerance) and B does not increase from lambda_{i-1}
-to lambda_i, so B(lambda_{j*-1}) <= B(lambda_i) for all i < j*; for i > j* the left
-derivative at lambda_{j*} is > 0, so B(lambda_i) >= B(lambda_{j*}).  Hence the grid
+left derivative at lambda_i is <= 0, so by convexity B does not increase from
+lambda_{i-1} to lambda_i, and B(lambda_{j*-1}) <= B(lambda_i) for all i < j*; for i > j*
+the right derivative at lambda_{j*} is >= the left one, > 0, so B(lambda_i) >=
+B(lambda_{j*}).  (A slope in (0, TIE_TOLERANCE] counts as 0: B moves by at most
+TIE_TOLERANCE times the grid step there, below 1e-15 nats.)  Hence the grid
 minimum is min(B(j* - 1), B(j*)), which is what the reference's bisection returns
 (``LagrangianMinimum.grid_value``).  The search gallops from a warm start (steps 1, 2, 4,
 ...) to a bracket lo < j* <= hi, then probes the two grid points around where the
@@ -164,8 +168,8 @@ def arm_arrays(
 ) -> dict[str, object]:
     """The :data:`ARM_FIELDS` of a state: room for ``capacity`` nodes, a pass over
     ``scratch_rows`` nodes (every k in a tree without rests), a stack for trees of
-    ``stack_steps`` steps; |Z| = 2 (the sensor of eq. 12)."""
-    n_obs = 2
+    ``stack_steps`` steps; |Z| = ``model.observations`` child columns after the rest's."""
+    n_obs = model.observations
     columns = model.horizon + 1 if self_rest else 1
     stack = n_obs * stack_steps + 2  # preorder: at most |Z| pending siblings per level
     return {

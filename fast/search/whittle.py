@@ -65,8 +65,8 @@ Lazily per grid index j, per decision:
 
 The caches are direct-mapped over j (``CACHE_SLOTS``) and stamped, so a decision
 starts without clearing them.  The minimiser search (:func:`_minimum`) starts
-from the last minimiser found in the same cell with t left (the sibling's for
-z = 1), else from :func:`_guess`.  At t = 1 both variants have a closed form:
+from the last minimiser found in the same cell with t left (the sibling z - 1's for
+z >= 1), else from :func:`_guess`.  At t = 1 both variants have a closed form:
 B_1(lambda) = lambda + sum_c max(R_c - lambda, 0) is convex with minimum R_max on
 [R_2, R_max], so the grid minimum is at floor(R_max / step) or the next point
 (``arm.grid_index_below``; :func:`one_step_bound`, used by fast/search/bounds.py at
@@ -433,7 +433,7 @@ def child_bound(ws: WhittleState, b: LazyBelief, a: int, z: int, d: int, sensed:
     ws.meta[M_TOUCHED] = i + 1
     if t == 1:
         return _closed_form_plain1(ws, b, a, d)
-    start = ws.last_j[a, 0, t] if z == 1 else -1  # the sibling just searched
+    start = ws.last_j[a, z - 1, t] if z >= 1 else -1  # the sibling just searched
     if start < 0:
         start = ws.last_j[a, z, t]
     if start < 0:
@@ -457,7 +457,7 @@ def whittle_row(ws: WhittleState, b: LazyBelief, x: int, d: int, row: np.ndarray
         while ws.depth[here] < d:
             here = ws.child[here, CH_REST]
         future = 0.0
-        for z in range(2):
+        for z in range(ws.eta.shape[1]):
             eta = ws.eta[here, z]
             if eta > 0.0:
                 future += eta * child_bound(ws, b, a, z, d + 1, ws.child[here, 1 + z])
@@ -573,9 +573,9 @@ def _new_state(problem: FactoredProblem, horizon: int, variant: str | None) -> W
         slot=np.full((horizon + 1, horizon, slots, 4), -1.0),
         touched=np.zeros((horizon + 2, 4), dtype=np.int64),
         touched_g=np.zeros(horizon + 2),
-        last_j=np.zeros((m, 2, horizon + 1), dtype=np.int64),
+        last_j=np.zeros((m, n_obs, horizon + 1), dtype=np.int64),
         slot_mask=max(slots - 1, 0),
-        step_r=np.zeros((width, 2, width)),
+        step_r=np.zeros((width, n_obs, width)),
         meta=np.zeros(3, dtype=np.int64),
     )
     return WhittleState(*(fields[name] for name in WHITTLE_FIELDS))
