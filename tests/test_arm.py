@@ -5,11 +5,11 @@
   (3^T - 1) / 2 nodes with rests, 2^T - 1 without, fewer where an observation has
   probability 0.
 * ``test_pass_equals_the_reference_arm``: (W, N) at the root of a full tree (with rests,
-  sensable from e_c on) and of the index's trees equal the exact single-arm value
-  iteration of reference/whittle.py (``arm_solution``) within 1e-12, Case 1, Case 2 and
-  own rest chains.
-* ``test_compact_case1_tree_equals_the_full_tree``: in Case 1 the tree without rests
-  gives, for every k, the same bits as the full tree's node with k steps left.
+  sensable from e_c on) and of a compact tree (fast/search/arms.py), and W at the root of
+  the index's trees, equal the exact single-arm value iteration of reference/whittle.py
+  (``arm_solution``) within 1e-12, Case 1, Case 2 and own rest chains.
+* ``test_compact_case1_tree_equals_the_full_tree``: in Case 1 the compact tree (without
+  rests) gives, for every k, the same bits as the full tree's node with k steps left.
 * ``test_short_values_equal_the_pass``: the unrolled last steps (``short_value``) give
   the bits of the backward pass at every node with at most four steps left.
 * ``test_tie_goes_to_more_plays``: ``choose`` by hand.
@@ -80,6 +80,12 @@ def roots(ws: object) -> tuple:
     return ws.cell_root, ws.root_chain, ws.tail
 
 
+@njit
+def compact_roots(s: object) -> np.ndarray:
+    """An ArmState's cell roots (-1: no tree)."""
+    return s.cell_root
+
+
 def subtree_ok(child: np.ndarray, end: np.ndarray, n: int) -> bool:
     """Children after n and inside [n, end[n]), and the children's ranges tile it."""
     kids = sorted(int(c) for c in child[n] if c >= 0)
@@ -106,8 +112,8 @@ def test_tree_layout(name: str) -> None:
         assert depth[child[root, 0]] == 1 and depth[child[root, 2]] == 1
     ix = new_index_state(fp.search_model(horizon), horizon)
     _, end, child, _, _, self_rest = tree(ix)
-    assert self_rest == fp.stationary
-    size = grow(ix, 1, float(fp.prior[1]), 0, 0, 0, not self_rest, 0)
+    assert not self_rest  # the index rests at 0 where a Case 1 tree has no rest child
+    size = grow(ix, 1, float(fp.prior[1]), 0, 0, 0, not fp.stationary, 0)
     assert size == (2**horizon - 1 if fp.stationary else (3**horizon - 1) // 2)
     assert all(subtree_ok(child, end, n) for n in range(size))
 
@@ -130,10 +136,11 @@ def reference_arm(spec: Monitoring, c: int, steps: int, j: int, earliest: int) -
 def test_pass_equals_the_reference_arm(name: str) -> None:
     spec = CASES[name]
     fp = FactoredProblem.from_monitoring(spec)
+    b = fp.initial_belief()
     horizon = 3
     model = fp.search_model(horizon)
-    for variant in ("plain", "k"):
-        ws = search_state(fp, fp.initial_belief(), horizon, variant)
+    for variant in ("plain", "k"):  # full trees: W and N at every cell's root
+        ws = search_state(fp, b, horizon, variant)
         scratch, cell_root = tree(ws)[4], roots(ws)[0]
         for c in range(fp.cells):
             first = max(int(model.dist[fp.x0, c]) - 1, 0) if variant == "k" else 0
@@ -141,36 +148,48 @@ def test_pass_equals_the_reference_arm(name: str) -> None:
                 arm_pass(ws, cell_root[c], LAMBDAS[j])
                 w, n = scratch[0, 0]
                 assert (w, n) == pytest.approx(reference_arm(spec, c, horizon, j, first), abs=1e-12)
-    ix = new_index_state(model, horizon)
-    _, _, _, _, scratch, self_rest = tree(ix)
-    column = horizon if self_rest else 0
+    s = arms.arm_state(fp, b, horizon)  # compact trees, from the first sensable step
+    (_, _, _, _, scratch, self_rest), cell_root = tree(s), compact_roots(s)
     for c in range(fp.cells):
-        grow(ix, c, float(fp.prior[c]), 0, 0, 0, not self_rest, 0)
+        first = max(int(model.dist[fp.x0, c]) - 1, 0)
+        if first < horizon:
+            for j in PICKS:
+                arm_pass(s, cell_root[c], LAMBDAS[j])
+                w, n = scratch[0, horizon - first if self_rest else 0] * fp.gamma**first
+                expected = reference_arm(spec, c, horizon, j, first)  # first forced rests
+                assert (w, n) == pytest.approx(expected, abs=1e-12)
+    ix = new_index_state(model, horizon)  # the index's trees: W (its N is not used)
+    scratch = tree(ix)[4]
+    for c in range(fp.cells):
+        grow(ix, c, float(fp.prior[c]), 0, 0, 0, not fp.stationary, 0)
         for j in PICKS:
             arm_pass(ix, 0, LAMBDAS[j])
-            w, n = scratch[0, column]
-            assert (w, n) == pytest.approx(reference_arm(spec, c, horizon, j, 0), abs=1e-12)
+            w = reference_arm(spec, c, horizon, j, 0)[0]
+            assert scratch[0, 0, 0] == pytest.approx(w, abs=1e-12)
 
 
 @pytest.mark.parametrize("name", ["2x2-case1", "3x2-case1"])
 def test_compact_case1_tree_equals_the_full_tree(name: str) -> None:
     fp = FactoredProblem.from_monitoring(CASES[name])
+    b = fp.initial_belief()
     horizon = 4
-    ws = search_state(fp, fp.initial_belief(), horizon, "plain")
-    ix = new_index_state(fp.search_model(horizon), horizon)
-    compact, full, root_chain = tree(ix), tree(ws), roots(ws)[1]
+    ws, s = search_state(fp, b, horizon, "plain"), arms.arm_state(fp, b, horizon)
+    compact, full, root_chain = tree(s), tree(ws), roots(ws)[1]
     assert compact[5] and not full[5]  # without rests, with rests
-    for c in range(fp.cells):
-        grow(ix, c, float(fp.prior[c]), 0, 0, 0, False, 0)
+    dist = fp.search_model(horizon).dist[fp.x0]
+    for c, root in enumerate(compact_roots(s)):
+        first = max(int(dist[c]) - 1, 0)
+        if root < 0:
+            continue
         for j in PICKS:
-            arm_pass(ix, 0, LAMBDAS[j])
-            for k in range(1, horizon + 1):
+            arm_pass(s, root, LAMBDAS[j])
+            for k in range(1, horizon - first + 1):
                 arm_pass(ws, root_chain[c, horizon - k], LAMBDAS[j])
                 assert tuple(compact[4][0, k]) == tuple(full[4][0, 0])
 
 
 @pytest.mark.parametrize(
-    "spec", [CASES["3x1-own-chains"], noiseless_pair()], ids=["chains", "zero"]
+    "spec", [CASES["3x1-own-chains"], noiseless_pair()], ids=["chains", "zero-probability"]
 )
 def test_short_values_equal_the_pass(spec: Monitoring) -> None:
     fp = FactoredProblem.from_monitoring(spec)

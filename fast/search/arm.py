@@ -1,12 +1,12 @@
 """One cell's arm of the Lagrangian (Whittle) bound: its tree, its value at lambda, the minimiser.
 
 Assumptions: a monitoring problem (fast/model/problem.py) whose cells are independent
-given the actions (reference/whittle.py, note (i)); |Z| is the model's ``observations``
-(2 today: :func:`cell_observe` and :func:`cell_posterior` are the binary sensor of eq.
-12), and the walk reads it off the trees' arrays (``eta.shape[1]``); a cell's belief is
-the lazy state (q, age) of fast/model/belief.py, read only through the cell helpers
-below (:func:`cell_predict`, :func:`cell_observe`, :func:`cell_posterior`,
-:func:`cell_reward`: predict, likelihood, posterior, reward).
+given the actions (reference/whittle.py, note (i)); |Z| = :data:`OBSERVATIONS` = 2, the
+model's ``observations`` (checked by :func:`arm_arrays`; :func:`cell_observe` and
+:func:`cell_posterior` are the binary sensor of eq. 12); a cell's belief is the lazy
+state (q, age) of fast/model/belief.py, read only through the cell helpers below
+(:func:`cell_predict`, :func:`cell_observe`, :func:`cell_posterior`, :func:`cell_reward`:
+predict, likelihood, posterior, reward).
 
 This module is the single-arm problem (reference/whittle.py, eq. L2) once, for its three
 users: fast/search/whittle.py (full trees inside RTBSS and the anytime planner),
@@ -22,23 +22,26 @@ subtree is the id range [n, end[n]), children after their parent).  A node at de
 sensed), ``reward`` R = I(Y'_c; Z') of eq. (10) at its predictive belief, ``eta[n, z]``
 = p(z | node) and ``child[n]`` = [rest, z_0, ..., z_{|Z|-1}] (-1: none): the posterior
 children of the observations of positive probability (eq. 1), and the rest child (the
-same (q, age + 1)) in a tree *with rests*.  A tree *without rests* (``self_rest``: Case
-1 compact trees, where a rest leaves the marginal unchanged) stands for every history
-that differs only in rests: its node's rest is the same node with one step less.
+same (q, age + 1)) when grown with rests.  Two ways to read a Case 1 tree grown without
+rests (a rest leaves the marginal unchanged): with ``self_rest`` (the compact trees of
+fast/search/arms.py) it stands for every history that differs only in rests, a node's
+rest being the same node with one step less; without (the index, fast/search/index.py)
+a node with no rest child rests at value 0, which in Case 1 is the stopping form
+W_k = max(0, S_k) (proved there).
 
 The recursion (eq. L2; reference/whittle.py ``arm_solution``).  At a charge lambda per
 sensing, with W_0 = N_0 = 0,
 
     sense_k(n) = ( R(n) - lambda + gamma sum_z eta_z W_{k-1}(child_z),
                    1 + gamma sum_z eta_z N_{k-1}(child_z) ),       (only where sensable)
-    rest_k(n)  = gamma (W_{k-1}, N_{k-1})(rest child, or n itself in a tree without rests),
+    rest_k(n)  = gamma (W_{k-1}, N_{k-1})(rest child; n itself with self_rest; 0 if none),
     (W_k, N_k)(n) = the better of the two (:func:`choose`),
 
 N the expected discounted number of plays.  W_k is the arm's optimal value (finite
 tree, backward induction) and W_k(lambda) = max over arm policies of (R_pi - lambda
 N_pi), so it is convex and piecewise linear in lambda with -N as a subgradient
 (reference/whittle.py, note (v)).  :func:`arm_pass` evaluates every node of a subtree
-backward over its id range; in a tree without rests each node gets every k = 1..T - D
+backward over its id range; with ``self_rest`` each node gets every k = 1..T - D
 (``scratch[i, k]``), else only its own k = T - D (``scratch[i, 0]``).  The sums run
 over z in increasing order from 0.0, the arithmetic of the unrolled forms.
 
@@ -112,10 +115,10 @@ __all__ = [
     "ARM_FIELDS",
     "CH_REST",
     "LAMBDAS",
+    "OBSERVATIONS",
     "SHORT_STEPS",
     "arm_arrays",
     "arm_pass",
-    "arm_sides",
     "cell_observe",
     "cell_posterior",
     "cell_predict",
@@ -138,6 +141,11 @@ LAMBDAS.flags.writeable = False
 CH_REST = 0
 #: Steps left up to which :func:`short_value` evaluates a node in place.
 SHORT_STEPS = 4
+#: |Z|, the child columns after the rest's: a constant of the compiled walks, so that
+#: their loops over z unroll (a trip count read from the arrays measured 1.4x slower in
+#: :func:`arm_pass` and 1.8x in :func:`short_value`, tests/test_arm.py's trees and
+#: whittle_curve at T = 3).  Another |Z| needs walks compiled for it.
+OBSERVATIONS = 2
 
 #: Fields every state that holds arm trees has (module docstring): the cell model of the
 #: SearchModel, the trees, the pass's scratch and the growth stack.
@@ -167,9 +175,11 @@ def arm_arrays(
     model: SearchModel, capacity: int, scratch_rows: int, self_rest: bool, stack_steps: int
 ) -> dict[str, object]:
     """The :data:`ARM_FIELDS` of a state: room for ``capacity`` nodes, a pass over
-    ``scratch_rows`` nodes (every k in a tree without rests), a stack for trees of
-    ``stack_steps`` steps; |Z| = ``model.observations`` child columns after the rest's."""
+    ``scratch_rows`` nodes (every k with ``self_rest``), a stack for trees of
+    ``stack_steps`` steps.  Raises ValueError unless the model's |Z| is OBSERVATIONS."""
     n_obs = model.observations
+    if n_obs != OBSERVATIONS:
+        raise ValueError(f"observations: the arm trees are compiled for |Z| = 2, got {n_obs}")
     columns = model.horizon + 1 if self_rest else 1
     stack = n_obs * stack_steps + 2  # preorder: at most |Z| pending siblings per level
     return {
@@ -239,8 +249,7 @@ def grow(
     child (q, age + 1).  A rest child whose predictive s equals its parent's (Case 1)
     takes the parent's reward, which :func:`cell_reward` would give bit for bit.
     """
-    horizon, si, sf = s.horizon, s.stack_i, s.stack_f
-    n_obs = s.eta.shape[1]
+    horizon, si, sf, n_obs = s.horizon, s.stack_i, s.stack_f, OBSERVATIONS
     top, n = 1, start
     si[0, 0], si[0, 1], si[0, 2], si[0, 3] = -1, CH_REST, age, depth  # parent, column, age, D
     sf[0, 0], sf[0, 1] = p, -1.0  # q, the parent's s (rest children only)
@@ -295,44 +304,64 @@ def choose(sense_w: float, sense_n: float, rest_w: float, rest_n: float) -> tupl
 
 
 @njit(cache=True, inline="always")
-def arm_sides(
-    s: ArmHolder, n: int, n0: int, k: int, lam: float
-) -> tuple[float, float, float, float]:
-    """(sense W, sense N, rest W, rest N) at node n with k steps left (module docstring),
-    from the values below it in ``scratch`` (rows n - n0); sense W = -inf where not
-    sensable."""
-    gamma, sc = s.gamma, s.scratch
-    below = k - 1 if s.self_rest else 0
-    rw, rn, acc_w, acc_n = 0.0, 0.0, 0.0, 0.0
-    if k > 1:
-        rest = n if s.self_rest else s.child[n, CH_REST]
-        if rest >= 0:
-            rw, rn = gamma * sc[rest - n0, below, 0], gamma * sc[rest - n0, below, 1]
-        for z in range(s.eta.shape[1]):
-            ch = s.child[n, 1 + z]
-            if ch >= 0:
-                acc_w += s.eta[n, z] * sc[ch - n0, below, 0]
-                acc_n += s.eta[n, z] * sc[ch - n0, below, 1]
-    r = s.reward[n] if s.sensable[n] else -np.inf
-    return r - lam + acc_w * gamma, 1.0 + acc_n * gamma, rw, rn
+def _pass(s: ArmHolder, n0: int, lam: float, plays: bool) -> None:
+    """:func:`arm_pass`; without ``plays`` (the index, which needs W only) N is not
+    computed, W = max(sense, rest) and column 1 holds sense - rest instead.
+
+    Written out per tree form, with no helper that takes the state or an array and
+    branches: such a helper costs a reference count per node (fast/model/belief.py
+    notes; measured 1.8x slower).  In a tree grown with rests a node has its rest and z
+    children exactly when it has more than one step left (``grow``).
+    """
+    sc, gamma = s.scratch, s.gamma
+    if not s.self_rest:
+        for n in range(s.end[n0] - 1, n0 - 1, -1):
+            rest = s.child[n, CH_REST]
+            rw, rn = 0.0, 0.0
+            if rest >= 0:
+                rw, rn = gamma * sc[rest - n0, 0, 0], gamma * sc[rest - n0, 0, 1]
+            if s.sensable[n]:
+                acc_w, acc_n = 0.0, 0.0
+                for z in range(OBSERVATIONS):
+                    ch = s.child[n, 1 + z]
+                    if ch >= 0:
+                        acc_w += s.eta[n, z] * sc[ch - n0, 0, 0]
+                        if plays:
+                            acc_n += s.eta[n, z] * sc[ch - n0, 0, 1]
+                sw = s.reward[n] - lam + acc_w * gamma
+                if plays:
+                    rw, rn = choose(sw, 1.0 + acc_n * gamma, rw, rn)
+                else:
+                    rw, rn = max(sw, rw), sw - rw
+            elif not plays:
+                rn = -np.inf  # sense - rest where sensing is not allowed
+            sc[n - n0, 0, 0], sc[n - n0, 0, 1] = rw, rn
+        return
+    for n in range(s.end[n0] - 1, n0 - 1, -1):
+        r = s.reward[n] - lam if s.sensable[n] else -np.inf
+        for k in range(1, s.horizon - s.depth[n] + 1):
+            rw, rn, acc_w, acc_n = 0.0, 0.0, 0.0, 0.0
+            if k > 1:  # rest: the same node with one step less
+                rw, rn = gamma * sc[n - n0, k - 1, 0], gamma * sc[n - n0, k - 1, 1]
+                for z in range(OBSERVATIONS):
+                    ch = s.child[n, 1 + z]
+                    if ch >= 0:
+                        acc_w += s.eta[n, z] * sc[ch - n0, k - 1, 0]
+                        acc_n += s.eta[n, z] * sc[ch - n0, k - 1, 1]
+            w, nn = choose(r + acc_w * gamma, 1.0 + acc_n * gamma, rw, rn)
+            sc[n - n0, k, 0], sc[n - n0, k, 1] = w, nn
 
 
 @njit(cache=True)
 def arm_pass(s: ArmHolder, n0: int, lam: float) -> None:
     """(W_k, N_k) at lambda of every node n of n0's subtree into scratch[n - n0] (eq. L2).
 
-    Backward over the preorder range (children have larger ids).  A tree with rests:
-    k = T - depth, column 0; a tree without rests (``self_rest``): every k = 1..T - depth,
-    column k, resting worth gamma (W_{k-1}, N_{k-1}) of the same node.
+    Backward over the preorder range (children have larger ids).  Without ``self_rest``:
+    k = T - depth, column 0, resting worth gamma (W, N) of the rest child (0 without one);
+    with ``self_rest``: every k = 1..T - depth, column k, resting worth gamma (W_{k-1},
+    N_{k-1}) of the same node.
     """
-    sc, horizon, self_rest = s.scratch, s.horizon, s.self_rest
-    for n in range(s.end[n0] - 1, n0 - 1, -1):
-        i, left = n - n0, horizon - s.depth[n]
-        for k in range(1 if self_rest else left, left + 1):
-            sw, sn, rw, rn = arm_sides(s, n, n0, k, lam)
-            w, nn = choose(sw, sn, rw, rn)
-            col = k if self_rest else 0
-            sc[i, col, 0], sc[i, col, 1] = w, nn
+    _pass(s, n0, lam, True)
 
 
 # -- the last steps, unrolled (trees with rests) ------------------------------------------
@@ -346,7 +375,7 @@ def fill_tails(s: ArmHolder, start: int, stop: int) -> None:
     The rows :func:`short_value` reads.  The last row of ``tail`` is a dummy worth 0
     ((-inf, 0, ..., -inf, ...), set by the owner) standing for a missing child.
     """
-    horizon, n_obs = s.horizon, s.eta.shape[1]
+    horizon, n_obs = s.horizon, OBSERVATIONS
     for n in range(start, stop):
         s.tail[n, 0] = s.reward[n] if s.sensable[n] else -np.inf
         for z in range(n_obs):
@@ -368,7 +397,7 @@ def _leaf_value(lam: float, r: float) -> tuple[float, float]:
 def _twig_value(lam: float, gamma: float, tail: np.ndarray, n: int) -> tuple[float, float]:
     """(W, N) of node n with two steps left from its ``tail`` row (no branch on the
     tree: reading ``tail`` costs no reference count, fast/model/belief.py notes)."""
-    n_obs = (tail.shape[1] - 2) // 2
+    n_obs = OBSERVATIONS
     acc_w, acc_n = 0.0, 0.0
     for z in range(n_obs):
         w, nn = _leaf_value(lam, tail[n, 1 + n_obs + z])
@@ -384,7 +413,7 @@ def _branch_value(
 ) -> tuple[float, float]:
     """(W, N) of node n with three steps left from the twigs below it; a missing child
     is the dummy last row, worth 0."""
-    n_obs, dummy = child.shape[1] - 1, tail.shape[0] - 1
+    n_obs, dummy = OBSERVATIONS, tail.shape[0] - 1
     acc_w, acc_n = 0.0, 0.0
     for z in range(n_obs):
         ch = child[n, 1 + z]
@@ -400,7 +429,7 @@ def _bough_value(
     lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int
 ) -> tuple[float, float]:
     """(W, N) of node n with four steps left from the three-step nodes below it."""
-    n_obs, dummy = child.shape[1] - 1, tail.shape[0] - 1
+    n_obs, dummy = OBSERVATIONS, tail.shape[0] - 1
     acc_w, acc_n = 0.0, 0.0
     for z in range(n_obs):
         ch = child[n, 1 + z]
@@ -416,7 +445,7 @@ def short_value(
     lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int, steps: int
 ) -> tuple[float, float]:
     """(W, N) at lambda of node n of a tree with rests, ``steps`` <= SHORT_STEPS left,
-    from ``tail`` (the numbers of :func:`arm_pass`)."""
+    from ``tail`` (the numbers of :func:`arm_pass`), |Z| = OBSERVATIONS."""
     if steps == 1:
         return _leaf_value(lam, tail[n, 0])
     if steps == 2:
@@ -518,12 +547,12 @@ def grid_index_below(r: float, lam: np.ndarray, last: int) -> int:
 # -- the index ------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _advantage(s: ArmHolder, steps: int, lam: float) -> float:
-    """sense - rest at the root (node 0) of the tree, ``steps`` left, at charge lambda."""
-    arm_pass(s, 0, lam)
-    sw, _, rw, _ = arm_sides(s, 0, 0, steps, lam)
-    return sw - rw
+    """sense - rest at the root (node 0) of the tree, ``steps`` left, at charge lambda
+    (values only: the plays are not needed)."""
+    _pass(s, 0, lam, False)
+    return s.scratch[0, 0, 1]
 
 
 @njit(cache=True)

@@ -21,9 +21,9 @@ found by :data:`BISECTIONS` bisection steps on the sign of Delta = sense - rest
 rule) and the bisection are those of the bound's arm, fast/search/arm.py (``grow``,
 ``arm_pass``, ``indifference_charge``).  In Case 1 (r_c = identity) a rest
 never changes q, so W_k = max(0, S_k) with S_k the sensing value (by induction: a rest
-is worth gamma W_{k-1}(q) = gamma max(0, S_{k-1}) and S_{k-1} <= S_k), Delta >= 0 iff
-S_k >= 0 (the tree's rest, gamma W_{k-1} of the same node, gives the same sign),
-S_k decreases strictly in lambda (slope <= -1) and the bisection finds the
+is worth gamma W_{k-1}(q) = gamma max(0, S_{k-1}) and S_{k-1} <= S_k; so the tree has no
+rest children and a rest is worth 0, 2^H - 1 nodes of one value each), Delta >= 0 iff
+S_k >= 0, S_k decreases strictly in lambda (slope <= -1) and the bisection finds the
 unique root: nu_k is the finite-horizon Gittins index (the best ratio of expected
 discounted information to expected discounted sensings over stopping times), nu_k >= R(q)
 and nu_1 = R(q).  With other rest chains (Case 2) an arm need not be indexable; the
@@ -160,7 +160,7 @@ def check_lookahead(lookahead: object) -> int:
 
 #: Fields of an IndexState (see the class docstring): the arm tree's (arm.ARM_FIELDS),
 #: then the index cache's.
-INDEX_FIELDS = (*ARM_FIELDS, "lookahead", "value", "stamp", "counts")
+INDEX_FIELDS = (*ARM_FIELDS, "stationary", "lookahead", "value", "stamp", "counts")
 
 
 @structref.register
@@ -175,12 +175,13 @@ class IndexState(structref.StructRefProxy):
     """One decision's index cache and the scratch of one single-cell tree.
 
     Model (from the SearchModel, fast/model/problem.py): ``horizon`` T, ``lookahead`` H,
-    ``gamma``, the noise, ``sensed`` and ``rest_power``.  Cache: ``value[c, d]`` = nu of
-    cell c at depth d, valid while ``stamp[c, d]`` = the cell's LazyBelief version + 1
-    (versions are never reused within a decision).  Scratch: one cell's tree of at most H
-    steps in the layout of fast/search/arm.py (without rests in Case 1: ``self_rest``),
-    its backward pass (``scratch``) and growth stack.  ``counts[0]`` = indices computed.
-    Built by :func:`new_index_state`.
+    ``gamma``, ``stationary``, the noise, ``sensed`` and ``rest_power``.  Cache:
+    ``value[c, d]`` = nu of cell c at depth d, valid while ``stamp[c, d]`` = the cell's
+    LazyBelief version + 1 (versions are never reused within a decision).  Scratch: one
+    cell's tree of at most H steps in the layout of fast/search/arm.py (no rest children
+    in Case 1; ``self_rest`` False: a node without a rest child rests at 0), its backward
+    pass (``scratch``) and growth stack.  ``counts[0]`` = indices computed.  Built by
+    :func:`new_index_state`.
     """
 
 
@@ -197,8 +198,9 @@ def new_index_state(model: SearchModel, lookahead: int) -> IndexState:
     m, horizon = model.sensed.shape[0], model.horizon
     steps = min(check_lookahead(lookahead), horizon)
     capacity = _arm_capacity(steps, model.stationary)
-    fields = arm_arrays(model, capacity, capacity, model.stationary, steps)
+    fields = arm_arrays(model, capacity, capacity, False, steps)  # rest 0 where no rest child
     fields.update(
+        stationary=model.stationary,
         lookahead=steps,
         value=np.zeros((m, horizon)),
         stamp=np.zeros((m, horizon), dtype=np.int64),
@@ -211,11 +213,13 @@ def new_index_state(model: SearchModel, lookahead: int) -> IndexState:
 def arm_index(ix: IndexState, c: int, p: float, age: int, steps: int) -> float:
     """nu_steps of cell c at the lazy state (p, age) (module docstring), in nats.
 
-    Cell c's tree over ``steps`` steps (``arm.grow`` from depth T - steps; rests only
-    outside Case 1), then ``arm.indifference_charge`` on [LAMBDA_LO, LAMBDA_HI].
+    Cell c's tree over ``steps`` steps (``arm.grow`` from depth T - steps), then
+    ``arm.indifference_charge`` on [LAMBDA_LO, LAMBDA_HI].  In Case 1 the tree has no
+    rest children, so a rest is worth 0 (``arm.arm_pass`` on a tree with rests): the
+    stopping form W_k = max(0, S_k) of the module docstring.
     """
     root = ix.horizon - steps
-    grow(ix, c, p, age, root, root, not ix.self_rest, 0)
+    grow(ix, c, p, age, root, root, not ix.stationary, 0)
     ix.counts[0] += 1
     return indifference_charge(ix, steps, LAMBDA_LO, LAMBDA_HI, BISECTIONS)
 

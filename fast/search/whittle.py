@@ -95,6 +95,7 @@ from mabsense.fast.search.arm import (
     ARM_FIELDS,
     CH_REST,
     LAMBDAS,
+    OBSERVATIONS,
     SHORT_STEPS,
     arm_arrays,
     arm_pass,
@@ -457,7 +458,7 @@ def whittle_row(ws: WhittleState, b: LazyBelief, x: int, d: int, row: np.ndarray
         while ws.depth[here] < d:
             here = ws.child[here, CH_REST]
         future = 0.0
-        for z in range(ws.eta.shape[1]):
+        for z in range(OBSERVATIONS):
             eta = ws.eta[here, z]
             if eta > 0.0:
                 future += eta * child_bound(ws, b, a, z, d + 1, ws.child[here, 1 + z])
@@ -547,10 +548,10 @@ def _new_state(problem: FactoredProblem, horizon: int, variant: str | None) -> W
             f"horizon: the arm trees of {m} cells at T = {horizon} would have {capacity} nodes "
             f"(at most {MAX_TREE_NODES}); the Whittle bounds grow as 3^T per cell"
         )
+    n_obs = OBSERVATIONS
     powers = problem.gamma ** np.arange(horizon + 1, dtype=np.float64)
     width = model.actions.shape[1]
     fields = arm_arrays(model, capacity, per_cell, False, horizon)
-    n_obs = fields["eta"].shape[1]
     tail = np.zeros((capacity, 2 * n_obs + 2))
     tail[-1] = -np.inf  # the dummy: never sensable, no children (eta 0)
     tail[-1, 1 : 1 + n_obs] = 0.0
