@@ -214,7 +214,7 @@ def test_tie_goes_to_more_plays() -> None:
     assert choose(1.0 + half, 0.5, 1.0, 1.0) == (1.0, 1.0)  # a tie: resting has more plays
     assert choose(1.0 + 4 * half, 0.5, 1.0, 1.0) == (1.0 + 4 * half, 0.5)  # sensing better
     assert choose(1.0, 2.0, 1.0 + 4 * half, 1.0) == (1.0 + 4 * half, 1.0)  # resting better
-    assert choose(-np.inf, 0.0, 0.0, 0.0) == (0.0, 0.0)  # not sensable
+    assert choose(-np.inf, 0.0, 0.0, 0.0) == (0.0, 0.0)  # sensing not allowed
 
 
 # -- the minimiser on curves of its own ----------------------------------------------

@@ -18,22 +18,22 @@ compiles for each of the three types.
 
 The tree.  :func:`grow` appends one cell's tree in depth-first preorder (a node's
 subtree is the id range [n, end[n]), children after their parent).  A node at depth D
-(steps left k = T - D) holds ``depth``, ``sensable`` (D >= the first step the cell may be
-sensed), ``reward`` R = I(Y'_c; Z') of eq. (10) at its predictive belief, ``eta[n, z]``
-= p(z | node) and ``child[n]`` = [rest, z_0, ..., z_{|Z|-1}] (-1: none): the posterior
-children of the observations of positive probability (eq. 1), and the rest child (the
-same (q, age + 1)) when grown with rests.  Two ways to read a Case 1 tree grown without
-rests (a rest leaves the marginal unchanged): with ``self_rest`` (the compact trees of
-fast/search/arms.py) it stands for every history that differs only in rests, a node's
-rest being the same node with one step less; without (the index, fast/search/index.py)
-a node with no rest child rests at value 0, which in Case 1 is the stopping form
-W_k = max(0, S_k) (proved there).
+(steps left k = T - D) holds ``depth``, ``reward`` R = I(Y'_c; Z') of eq. (10) at its
+predictive belief (-inf before the first step the cell may be sensed: sensing is then
+never chosen), ``eta[n, z]`` = p(z | node) and ``child[n]`` = [rest, z_0, ...,
+z_{|Z|-1}] (-1: none): the posterior children of the observations of positive
+probability (eq. 1), and the rest child (the same (q, age + 1)) when grown with rests.
+Two ways to read a Case 1 tree grown without rests (a rest leaves the marginal
+unchanged): with ``self_rest`` (the compact trees of fast/search/arms.py) it stands for
+every history that differs only in rests, a node's rest being the same node with one
+step less; without (the index, fast/search/index.py) a node with no rest child rests at
+value 0, which in Case 1 is the stopping form W_k = max(0, S_k) (proved there).
 
 The recursion (eq. L2; reference/whittle.py ``arm_solution``).  At a charge lambda per
 sensing, with W_0 = N_0 = 0,
 
     sense_k(n) = ( R(n) - lambda + gamma sum_z eta_z W_{k-1}(child_z),
-                   1 + gamma sum_z eta_z N_{k-1}(child_z) ),       (only where sensable)
+                   1 + gamma sum_z eta_z N_{k-1}(child_z) ),
     rest_k(n)  = gamma (W_{k-1}, N_{k-1})(rest child; n itself with self_rest; 0 if none),
     (W_k, N_k)(n) = the better of the two (:func:`choose`),
 
@@ -56,7 +56,7 @@ s with ``LagrangianRelaxation.evaluate``; ``test_closed_forms_with_tied_rewards`
 exact ties; tests/test_arm.py ``test_tie_goes_to_more_plays``).
 
 The last steps.  A tree with rests also carries ``tail`` rows (:func:`fill_tails`):
-R (or -inf where not sensable), eta, and at two steps left the children's R.
+R, eta, and at two steps left the children's R.
 :func:`short_value` evaluates a node with at most SHORT_STEPS steps left from them in
 place, unrolled (leaf, twig, branch, bough), with the arithmetic of :func:`arm_pass`, so
 both give the same bits (tests/test_arm.py ``test_short_values_equal_the_pass``).
@@ -160,7 +160,6 @@ ARM_FIELDS = (
     "rest_power",
     "self_rest",
     "depth",
-    "sensable",
     "reward",
     "eta",
     "child",
@@ -193,14 +192,13 @@ def arm_arrays(
         "rest_power": model.rest_power,
         "self_rest": self_rest,
         "depth": np.zeros(capacity, dtype=np.int64),
-        "sensable": np.zeros(capacity, dtype=np.bool_),
         "reward": np.zeros(capacity),
         "eta": np.zeros((capacity, n_obs)),
         "child": np.full((capacity, 1 + n_obs), -1, dtype=np.int64),
         "end": np.zeros(capacity, dtype=np.int64),
         "scratch": np.zeros((max(scratch_rows, 1), columns, 2)),
         "stack_i": np.zeros((stack, 4), dtype=np.int64),
-        "stack_f": np.zeros((stack, 2)),
+        "stack_f": np.zeros((stack, 3)),
     }
 
 
@@ -244,25 +242,26 @@ def grow(
     """Append cell c's tree from the lazy state (p, ``age``) at ``depth``; the next free id.
 
     Nodes get ids from ``start`` in preorder (rest, z_0, z_1, ...).  A node at depth D
-    is ``sensable`` when D >= ``first``; then, while D + 1 < T, it gets the posterior
-    children (p_z, age 0) of every z with eta_z > 0; with ``rests`` it also gets its rest
-    child (q, age + 1).  A rest child whose predictive s equals its parent's (Case 1)
-    takes the parent's reward, which :func:`cell_reward` would give bit for bit.
+    may be sensed when D >= ``first`` (its ``reward`` is -inf before); then, while
+    D + 1 < T, it gets the posterior children (p_z, age 0) of every z with eta_z > 0; with
+    ``rests`` it also gets its rest child (q, age + 1).  A rest child whose predictive s
+    equals its parent's (Case 1) takes the parent's reward, which :func:`cell_reward`
+    would give bit for bit.
     """
     horizon, si, sf, n_obs = s.horizon, s.stack_i, s.stack_f, OBSERVATIONS
     top, n = 1, start
     si[0, 0], si[0, 1], si[0, 2], si[0, 3] = -1, CH_REST, age, depth  # parent, column, age, D
-    sf[0, 0], sf[0, 1] = p, -1.0  # q, the parent's s (rest children only)
+    sf[0, 0], sf[0, 1], sf[0, 2] = p, -1.0, 0.0  # q, the parent's s and R (rest children)
     while top > 0:
         top -= 1
         parent, column, k_age, d = si[top, 0], si[top, 1], si[top, 2], si[top, 3]
-        q, parent_s = sf[top, 0], sf[top, 1]
+        q, parent_s, parent_r = sf[top, 0], sf[top, 1], sf[top, 2]
         if parent >= 0:
             s.child[parent, column] = n
         pred = cell_predict(s, c, q, k_age)
+        r = parent_r if pred == parent_s else cell_reward(s, pred)
         s.depth[n] = d
-        s.sensable[n] = d >= first
-        s.reward[n] = s.reward[parent] if pred == parent_s else cell_reward(s, pred)
+        s.reward[n] = r if d >= first else -np.inf
         cell_observe(s, pred, n)
         for k in range(1 + n_obs):
             s.child[n, k] = -1
@@ -276,7 +275,7 @@ def grow(
                         top += 1
             if rests:
                 si[top, 0], si[top, 1], si[top, 2], si[top, 3] = n, CH_REST, k_age + 1, d + 1
-                sf[top, 0], sf[top, 1] = q, pred
+                sf[top, 0], sf[top, 1], sf[top, 2] = q, pred, r
                 top += 1
         n += 1
     for i in range(n - 1, start - 1, -1):
@@ -304,41 +303,42 @@ def choose(sense_w: float, sense_n: float, rest_w: float, rest_n: float) -> tupl
 
 
 @njit(cache=True, inline="always")
-def _pass(s: ArmHolder, n0: int, lam: float, plays: bool) -> None:
+def _pass(s: ArmHolder, n0: int, lam: float, plays: bool) -> float:
     """:func:`arm_pass`; without ``plays`` (the index, which needs W only) N is not
-    computed, W = max(sense, rest) and column 1 holds sense - rest instead.
+    computed and W = max(sense, rest).  Returns sense W - rest W at n0 (-inf if n0 is
+    not to be sensed; trees with rests).
 
     Written out per tree form, with no helper that takes the state or an array and
     branches: such a helper costs a reference count per node (fast/model/belief.py
     notes; measured 1.8x slower).  In a tree grown with rests a node has its rest and z
     children exactly when it has more than one step left (``grow``).
     """
-    sc, gamma = s.scratch, s.gamma
+    sc, gamma, delta = s.scratch, s.gamma, 0.0
     if not s.self_rest:
         for n in range(s.end[n0] - 1, n0 - 1, -1):
             rest = s.child[n, CH_REST]
-            rw, rn = 0.0, 0.0
+            rw, rn, acc_w, acc_n = 0.0, 0.0, 0.0, 0.0
             if rest >= 0:
-                rw, rn = gamma * sc[rest - n0, 0, 0], gamma * sc[rest - n0, 0, 1]
-            if s.sensable[n]:
-                acc_w, acc_n = 0.0, 0.0
-                for z in range(OBSERVATIONS):
-                    ch = s.child[n, 1 + z]
-                    if ch >= 0:
-                        acc_w += s.eta[n, z] * sc[ch - n0, 0, 0]
-                        if plays:
-                            acc_n += s.eta[n, z] * sc[ch - n0, 0, 1]
-                sw = s.reward[n] - lam + acc_w * gamma
+                rw = gamma * sc[rest - n0, 0, 0]
                 if plays:
-                    rw, rn = choose(sw, 1.0 + acc_n * gamma, rw, rn)
-                else:
-                    rw, rn = max(sw, rw), sw - rw
-            elif not plays:
-                rn = -np.inf  # sense - rest where sensing is not allowed
-            sc[n - n0, 0, 0], sc[n - n0, 0, 1] = rw, rn
-        return
+                    rn = gamma * sc[rest - n0, 0, 1]
+            for z in range(OBSERVATIONS):
+                ch = s.child[n, 1 + z]
+                if ch >= 0:
+                    acc_w += s.eta[n, z] * sc[ch - n0, 0, 0]
+                    if plays:
+                        acc_n += s.eta[n, z] * sc[ch - n0, 0, 1]
+            sw = s.reward[n] - lam + acc_w * gamma  # -inf where sensing is not allowed
+            if plays:
+                rw, rn = choose(sw, 1.0 + acc_n * gamma, rw, rn)
+            else:
+                rw, delta = max(sw, rw), sw - rw
+            sc[n - n0, 0, 0] = rw
+            if plays:
+                sc[n - n0, 0, 1] = rn
+        return delta
     for n in range(s.end[n0] - 1, n0 - 1, -1):
-        r = s.reward[n] - lam if s.sensable[n] else -np.inf
+        r = s.reward[n] - lam
         for k in range(1, s.horizon - s.depth[n] + 1):
             rw, rn, acc_w, acc_n = 0.0, 0.0, 0.0, 0.0
             if k > 1:  # rest: the same node with one step less
@@ -350,6 +350,7 @@ def _pass(s: ArmHolder, n0: int, lam: float, plays: bool) -> None:
                         acc_n += s.eta[n, z] * sc[ch - n0, k - 1, 1]
             w, nn = choose(r + acc_w * gamma, 1.0 + acc_n * gamma, rw, rn)
             sc[n - n0, k, 0], sc[n - n0, k, 1] = w, nn
+    return delta
 
 
 @njit(cache=True)
@@ -369,27 +370,27 @@ def arm_pass(s: ArmHolder, n0: int, lam: float) -> None:
 
 @njit(cache=True)
 def fill_tails(s: ArmHolder, start: int, stop: int) -> None:
-    """tail[n] for the nodes start..stop-1: (R or -inf if not sensable, eta_z or 0 without
-    that child, and at two steps left the R (or -inf) of the z children and the rest child).
+    """tail[n] for the nodes start..stop-1: (R (-inf where sensing is not allowed), eta_z or
+    0 without that child, and at two steps left the R (or -inf) of the z children and the
+    rest child).
 
     The rows :func:`short_value` reads.  The last row of ``tail`` is a dummy worth 0
     ((-inf, 0, ..., -inf, ...), set by the owner) standing for a missing child.
     """
     horizon, n_obs = s.horizon, OBSERVATIONS
     for n in range(start, stop):
-        s.tail[n, 0] = s.reward[n] if s.sensable[n] else -np.inf
+        s.tail[n, 0] = s.reward[n]
         for z in range(n_obs):
             s.tail[n, 1 + z] = s.eta[n, z] if s.child[n, 1 + z] >= 0 else 0.0
         if s.depth[n] + 2 == horizon:
             for k in range(n_obs + 1):  # the z children, then the rest child
                 ch = s.child[n, 1 + k] if k < n_obs else s.child[n, CH_REST]
-                sensable = ch >= 0 and s.sensable[ch]
-                s.tail[n, 1 + n_obs + k] = s.reward[ch] if sensable else -np.inf
+                s.tail[n, 1 + n_obs + k] = s.reward[ch] if ch >= 0 else -np.inf
 
 
 @njit(cache=True, inline="always")
 def _leaf_value(lam: float, r: float) -> tuple[float, float]:
-    """(W, N) with one step left: sensing earns r - lambda (r = -inf: not sensable)."""
+    """(W, N) with one step left: sensing earns r - lambda (r = -inf: not allowed)."""
     return choose(r - lam, 1.0, 0.0, 0.0)
 
 
@@ -551,8 +552,7 @@ def grid_index_below(r: float, lam: np.ndarray, last: int) -> int:
 def _advantage(s: ArmHolder, steps: int, lam: float) -> float:
     """sense - rest at the root (node 0) of the tree, ``steps`` left, at charge lambda
     (values only: the plays are not needed)."""
-    _pass(s, 0, lam, False)
-    return s.scratch[0, 0, 1]
+    return _pass(s, 0, lam, False)
 
 
 @njit(cache=True)

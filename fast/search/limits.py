@@ -16,7 +16,7 @@ fast/model/information.py, fast/search/*.py):
   stacks, 80 (T + 1);
 * RTBSS: the Whittle state, always allocated (its two-step scratch serves every
   bound): 64 M (T + 1); with ``whittle``/``whittle-k``
-  also the arm trees, M (3^T - 1) / 2 + 1 nodes of 113 bytes (at most
+  also the arm trees, M (3^T - 1) / 2 + 1 nodes of 112 bytes (at most
   MAX_TREE_NODES, fast/search/whittle.py) and the caches, 2048 (M T + (M + 1)(T + 1)
   + T (T + 1));
 * POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D) + 64, and one batch of
@@ -70,7 +70,7 @@ TREE_NODE_BYTES = 3000
 #: fast/search/pomcp.py: simulations per numba call.
 POMCP_BATCH = 4096
 #: fast/search/whittle.py: bytes per arm-tree node, and the node limit.
-WHITTLE_NODE_BYTES = 113
+WHITTLE_NODE_BYTES = 112
 WHITTLE_CACHE_SLOTS = 64
 #: The field a memory refusal names: the input that sets the largest part.
 PART_FIELDS = {

@@ -190,8 +190,8 @@ class WhittleState(structref.StructRefProxy):
     chains, rest powers and action and reach tables.
 
     Arm trees (one per cell, with rests, the layout of fast/search/arm.py): ``depth``,
-    ``sensable``, ``reward`` R and ``eta`` p(z) of sensing at the node, ``child``
-    (rest, z = 0, z = 1), ``end`` (subtree range end), ``tail`` (the rows of
+    ``reward`` R (-inf where not sensable) and ``eta`` p(z) of sensing at the node,
+    ``child`` (rest, z = 0, z = 1), ``end`` (subtree range end), ``tail`` (the rows of
     ``arm.fill_tails``), ``scratch`` (a subtree pass, ``arm.arm_pass``), ``stack_*``
     (``arm.grow``'s stack, and :func:`_guess`'s list), ``self_rest`` False;
     ``cell_root[c]`` the root node of cell c, ``root_chain[c, D]`` its node at depth D
@@ -553,7 +553,7 @@ def _new_state(problem: FactoredProblem, horizon: int, variant: str | None) -> W
     width = model.actions.shape[1]
     fields = arm_arrays(model, capacity, per_cell, False, horizon)
     tail = np.zeros((capacity, 2 * n_obs + 2))
-    tail[-1] = -np.inf  # the dummy: never sensable, no children (eta 0)
+    tail[-1] = -np.inf  # the dummy: never sensed, no children (eta 0)
     tail[-1, 1 : 1 + n_obs] = 0.0
     fields.update(
         k_variant=variant == "k",
