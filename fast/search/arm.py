@@ -310,8 +310,9 @@ def _pass(s: ArmHolder, n0: int, lam: float, plays: bool) -> float:
 
     Written out per tree form, with no helper that takes the state or an array and
     branches: such a helper costs a reference count per node (fast/model/belief.py
-    notes; measured 1.8x slower).  In a tree grown with rests a node has its rest and z
-    children exactly when it has more than one step left (``grow``).
+    notes; measured 2.9x slower per node with the scratch passed to one, on whittle's
+    364-node subtrees).  In a tree grown with rests a node has its rest and z children
+    exactly when it has more than one step left (``grow``).
     """
     sc, gamma, delta = s.scratch, s.gamma, 0.0
     if not s.self_rest:
@@ -548,27 +549,21 @@ def grid_index_below(r: float, lam: np.ndarray, last: int) -> int:
 # -- the index ------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
-def _advantage(s: ArmHolder, steps: int, lam: float) -> float:
-    """sense - rest at the root (node 0) of the tree, ``steps`` left, at charge lambda
-    (values only: the plays are not needed)."""
-    return _pass(s, 0, lam, False)
-
-
 @njit(cache=True)
-def indifference_charge(s: ArmHolder, steps: int, lo: float, hi: float, bisections: int) -> float:
-    """sup{lambda in [lo, hi] : sense >= rest at the root} of the tree grown at node 0 with
-    ``steps`` left, by ``bisections`` bisection steps on the sign of sense - rest.
+def indifference_charge(s: ArmHolder, lo: float, hi: float, bisections: int) -> float:
+    """sup{lambda in [lo, hi] : sense >= rest at the root} of the tree grown at node 0
+    (read without ``self_rest``), by ``bisections`` bisection steps on the sign of
+    sense - rest, each after a values-only pass (:func:`_pass` without plays).
 
     The Whittle index of the cell where that sign changes once (fast/search/index.py).
     """
-    if _advantage(s, steps, hi) >= 0.0:
+    if _pass(s, 0, hi, False) >= 0.0:
         return hi
-    if _advantage(s, steps, lo) < 0.0:
+    if _pass(s, 0, lo, False) < 0.0:
         return lo
     for _ in range(bisections):
         mid = 0.5 * (lo + hi)
-        if _advantage(s, steps, mid) >= 0.0:
+        if _pass(s, 0, mid, False) >= 0.0:
             lo = mid
         else:
             hi = mid

@@ -221,7 +221,7 @@ def arm_index(ix: IndexState, c: int, p: float, age: int, steps: int) -> float:
     root = ix.horizon - steps
     grow(ix, c, p, age, root, root, not ix.stationary, 0)
     ix.counts[0] += 1
-    return indifference_charge(ix, steps, LAMBDA_LO, LAMBDA_HI, BISECTIONS)
+    return indifference_charge(ix, LAMBDA_LO, LAMBDA_HI, BISECTIONS)
 
 
 @njit(cache=True, inline="always")
