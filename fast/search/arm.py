@@ -55,16 +55,16 @@ derivative of B, as the reference's exact ``compare(...) == 0 and plays >=`` rul
 s with ``LagrangianRelaxation.evaluate``; ``test_closed_forms_with_tied_rewards`` holds
 exact ties; tests/test_arm.py ``test_tie_goes_to_more_plays``).
 
-The last steps.  A tree with rests also carries ``tail`` rows (:func:`fill_tails`):
-R, eta, and at two steps left the children's R.
-:func:`short_value` evaluates a node with at most SHORT_STEPS steps left from them in
-place, unrolled (leaf, twig, branch, bough), with the arithmetic of :func:`arm_pass`, so
-both give the same bits (tests/test_arm.py ``test_short_values_equal_the_pass``).
+The last steps.  A tree with rests may also carry ``tail`` rows (:func:`fill_tails`: R,
+eta, and at two steps left the children's R); :func:`short_value` evaluates a node with
+at most SHORT_STEPS steps left from them in place, unrolled (leaf, twig, branch, bough),
+with the arithmetic of :func:`arm_pass`, so both give the same bits (tests/test_arm.py
+``test_short_values_equal_the_pass``).  fast/search/whittle.py reads most values so.
 
 The minimiser (:func:`grid_minimum`).  Its only input is the state's method
 ``bound_point(x, t, j)`` = (B_t(lambda_j), its subgradient) (:func:`register_bound_point`);
-it returns (min_j B_t(lambda_j), a j attaining it).  Why
-that is the grid minimum: B is convex (note (v)), so its left derivatives do not
+it returns (min_j B_t(lambda_j), a j attaining it).  Why that is the grid minimum: B is
+convex (note (v)), so its left derivatives do not
 decrease along the grid, and the last grid point has slope sum_k gamma^k > 0 (note
 (vi)).  Let j* be the first grid index with slope > TIE_TOLERANCE.  For i < j* the
 left derivative at lambda_i is <= 0, so by convexity B does not increase from
