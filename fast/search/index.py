@@ -215,7 +215,7 @@ def arm_index(ix: IndexState, c: int, p: float, age: int, steps: int) -> float:
 
     Cell c's tree over ``steps`` steps (``arm.grow`` from depth T - steps), then
     ``arm.indifference_charge`` on [LAMBDA_LO, LAMBDA_HI].  In Case 1 the tree has no
-    rest children, so a rest is worth 0 (``arm.arm_pass`` on a tree with rests): the
+    rest children, so a rest is worth 0 (the arm's pass without ``self_rest``): the
     stopping form W_k = max(0, S_k) of the module docstring.
     """
     root = ix.horizon - steps
