@@ -60,6 +60,7 @@ cannot do.
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -366,13 +367,30 @@ def root_upper_bound(
     return upper, {a: float(row[2, j]) for j, a in enumerate(actions)}
 
 
+#: Index states kept per problem (weakly) and (horizon, lookahead): allocated once, their
+#: cache emptied for each use (:func:`_forget`).
+_STATES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+@njit(cache=True)
+def _forget(ix: IndexState) -> None:
+    """Empty the index cache (stamps of an earlier belief's versions) and the count."""
+    ix.stamp[:, :] = 0
+    ix.counts[0] = 0
+
+
 def _index_setup(
     problem: FactoredProblem, belief: Belief, horizon: int, lookahead: int
 ) -> tuple[LazyBelief, IndexState]:
     check_horizon(horizon)
     check_belief(problem, belief)
     model = problem.search_model(horizon)
-    return root_belief(model, np.array(belief.p)), new_index_state(model, lookahead)
+    states = _STATES.setdefault(problem, {})
+    key = (horizon, check_lookahead(lookahead))
+    if key not in states:
+        states[key] = new_index_state(model, lookahead)
+    _forget(states[key])
+    return root_belief(model, np.array(belief.p)), states[key]
 
 
 def whittle_index(
@@ -441,6 +459,7 @@ class Index:
         value = float(policy_value(b, ix, tr, belief.x, 0, -1))
         action = problem.action_set(belief.x)[int(index_choice(b, ix, belief.x, 0))]
         policy_seconds = time.perf_counter() - start
+        computed = int(_indices_computed(ix))  # before a recording rerun reuses the state
         upper, action_bounds = root_upper_bound(problem, belief, horizon, self.bound, self.trees)
         seconds = time.perf_counter() - start
         graph = None
@@ -466,6 +485,6 @@ class Index:
                 "upper_bounds": action_bounds,
                 "root_bound": upper,
                 "policy_seconds": policy_seconds,
-                "indices_computed": int(_indices_computed(ix)),
+                "indices_computed": computed,
             },
         )
