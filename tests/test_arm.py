@@ -10,8 +10,9 @@
   (``arm_solution``) within 1e-12, Case 1, Case 2 and own rest chains.
 * ``test_compact_case1_tree_equals_the_full_tree``: in Case 1 the compact tree (without
   rests) gives, for every k, the same bits as the full tree's node with k steps left.
-* ``test_short_values_equal_the_pass``: the unrolled last steps (``short_value``) give
-  the bits of the backward pass at every node with at most four steps left.
+* ``test_short_values_equal_the_pass``: the unrolled last steps (``leaf_value`` ..
+  ``bough_value``) give the bits of the backward pass at every node with at most four
+  steps left.
 * ``test_tie_goes_to_more_plays``: ``choose`` by hand.
 * ``test_grid_minimum_of_convex_curves``: ``grid_minimum`` returns the minimum of any
   convex piecewise-linear curve on the grid given its left derivatives, from any warm
@@ -41,10 +42,13 @@ from mabsense.fast.search import arms
 from mabsense.fast.search.arm import (
     LAMBDAS,
     arm_pass,
+    bough_value,
+    branch_value,
     choose,
     grid_minimum,
     grow,
-    short_value,
+    leaf_value,
+    twig_value,
 )
 from mabsense.fast.search.index import new_index_state
 from mabsense.fast.search.whittle import search_state, whittle_curve
@@ -206,6 +210,19 @@ def test_short_values_equal_the_pass(spec: Monitoring) -> None:
                     arm_pass(ws, n, lam)
                     expected = tuple(scratch[0, 0])
                     assert short_value(lam, fp.gamma, tail, child, n, steps) == expected
+
+
+def short_value(
+    lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int, steps: int
+) -> tuple[float, float]:
+    """The unrolled form for ``steps`` left (fast/search/whittle.py's dispatch)."""
+    if steps == 1:
+        return leaf_value(lam, tail[n, 0])
+    if steps == 2:
+        return twig_value(lam, gamma, tail, n)
+    if steps == 3:
+        return branch_value(lam, gamma, tail, child, n)
+    return bough_value(lam, gamma, tail, child, n)
 
 
 def test_tie_goes_to_more_plays() -> None:

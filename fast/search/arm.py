@@ -56,10 +56,13 @@ s with ``LagrangianRelaxation.evaluate``; ``test_closed_forms_with_tied_rewards`
 exact ties; tests/test_arm.py ``test_tie_goes_to_more_plays``).
 
 The last steps.  A tree with rests may also carry ``tail`` rows (:func:`fill_tails`: R,
-eta, and at two steps left the children's R); :func:`short_value` evaluates a node with
-at most SHORT_STEPS steps left from them in place, unrolled (leaf, twig, branch, bough),
-with the arithmetic of :func:`arm_pass`, so both give the same bits (tests/test_arm.py
-``test_short_values_equal_the_pass``).  fast/search/whittle.py reads most values so.
+eta, and at two steps left the children's R); :func:`leaf_value`, :func:`twig_value`,
+:func:`branch_value` and :func:`bough_value` evaluate a node with one to four steps left
+from them in place, unrolled, with the arithmetic of :func:`arm_pass`, so both give the
+same bits (tests/test_arm.py ``test_short_values_equal_the_pass``).  They are
+branch-free, so reading ``tail`` costs no reference count; the caller picks the form by
+the steps left (a dispatch inside would cost one, fast/model/belief.py notes).
+fast/search/whittle.py reads most values so.
 
 The minimiser (:func:`grid_minimum`).  Its only input is the state's method
 ``bound_point(x, t, j)`` = (B_t(lambda_j), its subgradient) (:func:`register_bound_point`);
@@ -116,9 +119,10 @@ __all__ = [
     "CH_REST",
     "LAMBDAS",
     "OBSERVATIONS",
-    "SHORT_STEPS",
     "arm_arrays",
     "arm_pass",
+    "bough_value",
+    "branch_value",
     "cell_observe",
     "cell_posterior",
     "cell_predict",
@@ -130,8 +134,9 @@ __all__ = [
     "grow",
     "indifference_charge",
     "keep_largest",
+    "leaf_value",
     "register_bound_point",
-    "short_value",
+    "twig_value",
 ]
 
 #: The reference's grid for |Z| = 2, lambda_j = j * (3/4) / 1024, as floats (exact).
@@ -139,12 +144,10 @@ LAMBDAS = np.array([float(v) for v in lambda_grid(2)])
 LAMBDAS.flags.writeable = False
 #: Children column of the rest child; column 1 + z is the posterior child of z.
 CH_REST = 0
-#: Steps left up to which :func:`short_value` evaluates a node in place.
-SHORT_STEPS = 4
 #: |Z|, the child columns after the rest's: a constant of the compiled walks, so that
 #: their loops over z unroll (a trip count read from the arrays measured 1.4x slower in
-#: :func:`arm_pass` and 1.8x in :func:`short_value`, tests/test_arm.py's trees and
-#: whittle_curve at T = 3).  Another |Z| needs walks compiled for it.
+#: :func:`arm_pass` and 1.8x in the unrolled last steps, :func:`twig_value` and the
+#: forms above it, on whittle_curve at T = 3).  Another |Z| needs walks compiled for it.
 OBSERVATIONS = 2
 
 #: Fields every state that holds arm trees has (module docstring): the cell model of the
@@ -375,8 +378,9 @@ def fill_tails(s: ArmHolder, start: int, stop: int) -> None:
     0 without that child, and at two steps left the R (or -inf) of the z children and the
     rest child).
 
-    The rows :func:`short_value` reads.  The last row of ``tail`` is a dummy worth 0
-    ((-inf, 0, ..., -inf, ...), set by the owner) standing for a missing child.
+    The rows :func:`leaf_value` .. :func:`bough_value` read.  The last row of ``tail`` is
+    a dummy worth 0 ((-inf, 0, ..., -inf, ...), set by the owner) standing for a missing
+    child.
     """
     horizon, n_obs = s.horizon, OBSERVATIONS
     for n in range(start, stop):
@@ -390,27 +394,27 @@ def fill_tails(s: ArmHolder, start: int, stop: int) -> None:
 
 
 @njit(cache=True, inline="always")
-def _leaf_value(lam: float, r: float) -> tuple[float, float]:
+def leaf_value(lam: float, r: float) -> tuple[float, float]:
     """(W, N) with one step left: sensing earns r - lambda (r = -inf: not allowed)."""
     return choose(r - lam, 1.0, 0.0, 0.0)
 
 
 @njit(cache=True, inline="always")
-def _twig_value(lam: float, gamma: float, tail: np.ndarray, n: int) -> tuple[float, float]:
+def twig_value(lam: float, gamma: float, tail: np.ndarray, n: int) -> tuple[float, float]:
     """(W, N) of node n with two steps left from its ``tail`` row (no branch on the
     tree: reading ``tail`` costs no reference count, fast/model/belief.py notes)."""
     n_obs = OBSERVATIONS
     acc_w, acc_n = 0.0, 0.0
     for z in range(n_obs):
-        w, nn = _leaf_value(lam, tail[n, 1 + n_obs + z])
+        w, nn = leaf_value(lam, tail[n, 1 + n_obs + z])
         acc_w += tail[n, 1 + z] * w
         acc_n += tail[n, 1 + z] * nn
-    rw, rn = _leaf_value(lam, tail[n, 1 + 2 * n_obs])
+    rw, rn = leaf_value(lam, tail[n, 1 + 2 * n_obs])
     return choose(tail[n, 0] - lam + acc_w * gamma, 1.0 + acc_n * gamma, gamma * rw, gamma * rn)
 
 
 @njit(cache=True, inline="always")
-def _branch_value(
+def branch_value(
     lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int
 ) -> tuple[float, float]:
     """(W, N) of node n with three steps left from the twigs below it; a missing child
@@ -419,15 +423,15 @@ def _branch_value(
     acc_w, acc_n = 0.0, 0.0
     for z in range(n_obs):
         ch = child[n, 1 + z]
-        w, nn = _twig_value(lam, gamma, tail, ch if ch >= 0 else dummy)
+        w, nn = twig_value(lam, gamma, tail, ch if ch >= 0 else dummy)
         acc_w += tail[n, 1 + z] * w
         acc_n += tail[n, 1 + z] * nn
-    rw, rn = _twig_value(lam, gamma, tail, child[n, CH_REST])
+    rw, rn = twig_value(lam, gamma, tail, child[n, CH_REST])
     return choose(tail[n, 0] - lam + acc_w * gamma, 1.0 + acc_n * gamma, gamma * rw, gamma * rn)
 
 
 @njit(cache=True, inline="always")
-def _bough_value(
+def bough_value(
     lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int
 ) -> tuple[float, float]:
     """(W, N) of node n with four steps left from the three-step nodes below it."""
@@ -435,26 +439,11 @@ def _bough_value(
     acc_w, acc_n = 0.0, 0.0
     for z in range(n_obs):
         ch = child[n, 1 + z]
-        w, nn = _branch_value(lam, gamma, tail, child, ch if ch >= 0 else dummy)
+        w, nn = branch_value(lam, gamma, tail, child, ch if ch >= 0 else dummy)
         acc_w += tail[n, 1 + z] * w
         acc_n += tail[n, 1 + z] * nn
-    rw, rn = _branch_value(lam, gamma, tail, child, child[n, CH_REST])
+    rw, rn = branch_value(lam, gamma, tail, child, child[n, CH_REST])
     return choose(tail[n, 0] - lam + acc_w * gamma, 1.0 + acc_n * gamma, gamma * rw, gamma * rn)
-
-
-@njit(cache=True, inline="always")
-def short_value(
-    lam: float, gamma: float, tail: np.ndarray, child: np.ndarray, n: int, steps: int
-) -> tuple[float, float]:
-    """(W, N) at lambda of node n of a tree with rests, ``steps`` <= SHORT_STEPS left,
-    from ``tail`` (the numbers of :func:`arm_pass`), |Z| = OBSERVATIONS."""
-    if steps == 1:
-        return _leaf_value(lam, tail[n, 0])
-    if steps == 2:
-        return _twig_value(lam, gamma, tail, n)
-    if steps == 3:
-        return _branch_value(lam, gamma, tail, child, n)
-    return _bough_value(lam, gamma, tail, child, n)
 
 
 # -- the minimiser over the lambda grid -------------------------------------------------
@@ -471,7 +460,7 @@ def register_bound_point(state_type: type[types.StructRef], point: BoundPoint) -
         return lambda s, x, t, j: point(s, x, t, j)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def grid_minimum(s: ArmHolder, x: int, t: int, start: int) -> tuple[float, int]:
     """(min_j B_t(lambda_j), the j attaining it) from the warm start ``start``, where
     ``s.bound_point(x, t, j)`` = (B_t(lambda_j), its subgradient) on the grid ``s.lam``

@@ -50,8 +50,8 @@ cell c that a search meets is a node of its tree (the lazy state (p, t) of
 fast/model/belief.py; RTBSS tracks it in ``node[c]``, :func:`sense_cell`), and W_c at
 depth D' (sensing allowed from D' on) is the value of the node reached from it by
 rests.  One backward pass over a subtree at lambda_j gives W and N at every node
-in it (``arm.arm_pass``); nodes with at most ``arm.SHORT_STEPS`` = 4 steps left are
-evaluated in place from their ``tail`` rows (``arm.short_value``, the same bits).
+in it (``arm.arm_pass``); nodes with one to four steps left are evaluated in place from
+their ``tail`` rows (``arm.leaf_value`` .. ``arm.bough_value``, the same bits).
 Lazily per grid index j, per decision:
 
 * ``root[c, D', j]``: cells untouched since the root;
@@ -96,16 +96,18 @@ from mabsense.fast.search.arm import (
     CH_REST,
     LAMBDAS,
     OBSERVATIONS,
-    SHORT_STEPS,
     arm_arrays,
     arm_pass,
+    bough_value,
+    branch_value,
     fill_tails,
     grid_index_below,
     grid_minimum,
     grow,
     keep_largest,
+    leaf_value,
     register_bound_point,
-    short_value,
+    twig_value,
 )
 from mabsense.reference.value_iteration import check_horizon
 from mabsense.reference.whittle import GRID_POINTS
@@ -270,9 +272,9 @@ def _fill_slot(ws: WhittleState, slot: int, n0: int, d: int, j: int) -> None:
 def _fill_agg(ws: WhittleState, row: int, x: int, t: int, j: int) -> None:
     """agg[row, t, j]: sum_c gamma^{e_c} (W_c, N_c) of the root versions (docstring).
 
-    Nodes with at most SHORT_STEPS steps left are evaluated in place from ``tail``
-    (``arm.short_value``: a few flops on rows that stay in cache), deeper ones by a
-    cached subtree pass.
+    Nodes with one to four steps left are evaluated in place from ``tail``
+    (``arm.leaf_value`` .. ``arm.bough_value``: a few flops on rows that stay in cache),
+    deeper ones by a cached subtree pass.
     """
     d, horizon, lam, gamma = ws.horizon - t, ws.horizon, ws.lam[j], ws.gamma
     stamp, k = float(ws.meta[M_DECISION]), j & ws.slot_mask
@@ -284,8 +286,14 @@ def _fill_agg(ws: WhittleState, row: int, x: int, t: int, j: int) -> None:
         e = max(ws.dist[x, c] - 1, 0) if k_variant else 0
         dd = d + e
         node = ws.root_chain[c, dd]
-        if dd + SHORT_STEPS >= horizon:
-            cw, cn = short_value(lam, gamma, ws.tail, ws.child, node, horizon - dd)
+        if dd + 1 == horizon:
+            cw, cn = leaf_value(lam, ws.tail[node, 0])
+        elif dd + 2 == horizon:
+            cw, cn = twig_value(lam, gamma, ws.tail, node)
+        elif dd + 3 == horizon:
+            cw, cn = branch_value(lam, gamma, ws.tail, ws.child, node)
+        elif dd + 4 == horizon:
+            cw, cn = bough_value(lam, gamma, ws.tail, ws.child, node)
         else:
             if ws.root[c, dd, k, C_STAMP] != stamp or ws.root[c, dd, k, C_TAG] != j:
                 _fill_root(ws, c, dd, j)
@@ -315,9 +323,18 @@ def _point(ws: WhittleState, x: int, t: int, j: int) -> tuple[float, float]:
         c, node = ws.touched[i, TC_CELL], ws.touched[i, TC_NODE]
         slot, d = ws.touched[i, TC_SLOT], ws.touched[i, TC_DEPTH]
         old = ws.root_chain[c, d]
-        if d + SHORT_STEPS >= horizon:
-            w, n = short_value(lam, gamma, ws.tail, ws.child, node, horizon - d)
-            w0, n0 = short_value(lam, gamma, ws.tail, ws.child, old, horizon - d)
+        if d + 1 == horizon:
+            w, n = leaf_value(lam, ws.tail[node, 0])
+            w0, n0 = leaf_value(lam, ws.tail[old, 0])
+        elif d + 2 == horizon:
+            w, n = twig_value(lam, gamma, ws.tail, node)
+            w0, n0 = twig_value(lam, gamma, ws.tail, old)
+        elif d + 3 == horizon:
+            w, n = branch_value(lam, gamma, ws.tail, ws.child, node)
+            w0, n0 = branch_value(lam, gamma, ws.tail, ws.child, old)
+        elif d + 4 == horizon:
+            w, n = bough_value(lam, gamma, ws.tail, ws.child, node)
+            w0, n0 = bough_value(lam, gamma, ws.tail, ws.child, old)
         else:
             if ws.slot[slot, d, k, C_STAMP] != base + node or ws.slot[slot, d, k, C_TAG] != j:
                 _fill_slot(ws, slot, node, d, j)
