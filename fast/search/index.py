@@ -17,9 +17,10 @@ resting now are equally good:
     nu_k(q) = sup{ lambda in [-3/4, 3/4] : sense(q; lambda) >= rest(q; lambda) },
 
 found by :data:`BISECTIONS` bisection steps on the sign of Delta = sense - rest
-(:func:`arm_index`; resolution 1.5 / 2^32 nats).  The tree, the recursion (with its tie
-rule) and the bisection are those of the bound's arm, fast/search/arm.py (``grow``,
-``arm_pass``, ``indifference_charge``).  In Case 1 (r_c = identity) a rest
+(:func:`arm_index`; resolution 1.5 / 2^32 nats).  The tree, the recursion and the
+bisection are those of the bound's arm, fast/search/arm.py (``grow``,
+``indifference_charge``: its pass for values only, W = max(sense, rest), as the index
+needs no plays).  In Case 1 (r_c = identity) a rest
 never changes q, so W_k = max(0, S_k) with S_k the sensing value (by induction: a rest
 is worth gamma W_{k-1}(q) = gamma max(0, S_{k-1}) and S_{k-1} <= S_k; so the tree has no
 rest children and a rest is worth 0, 2^H - 1 nodes of one value each), Delta >= 0 iff
