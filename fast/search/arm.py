@@ -522,17 +522,18 @@ def keep_largest(top: np.ndarray, t: int, r: float) -> None:
 
 
 @njit(cache=True, inline="always")
-def grid_index_below(r: float, lam: np.ndarray, last: int) -> int:
-    """The grid index of the largest lambda_j <= max(r, 0), at most ``last``.
+def grid_index_below(r: float, step: float, last: int) -> int:
+    """The grid index of the largest lambda_j = j * ``step`` <= max(r, 0), at most ``last``.
 
     A warm start for :func:`grid_minimum` at r = the t-th largest first-sensing reward of
     the cells in range (each of t plays goes to a different cell), and, with ``last`` =
     1023, the closed form at one step left: B_1(lambda) = lambda + sum_c max(R_c - lambda,
     0) is convex with minimum R_max on [R_2, R_max], so its grid minimum is at this index
     for r = R_max or the next (tests/test_fast_whittle.py
-    ``test_closed_forms_with_tied_rewards``).
+    ``test_closed_forms_with_tied_rewards``).  ``step`` is the grid's spacing lam[1]
+    (every grid point j * 3/4096 is a float exactly, so r / step is the grid index).
     """
-    return min(max(int(max(r, 0.0) / lam[1]), 0), last)
+    return min(max(int(max(r, 0.0) / step), 0), last)
 
 
 # -- the index ------------------------------------------------------------------------

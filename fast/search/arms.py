@@ -316,7 +316,7 @@ def _guess(s: ArmState, x: int, d: int, t: int) -> int:
         c = s.reach_list[x, t, i]
         e = max(s.dist[x, c] - 1, 0)
         keep_largest(top, t, s.reward[_node_at(s, s.node[c], d + e)])
-    return grid_index_below(top[t - 1, 0], s.lam, s.lam.shape[0] - 1)
+    return grid_index_below(top[t - 1, 0], s.lam[1], s.lam.shape[0] - 1)
 
 
 @njit(cache=True)

@@ -406,7 +406,7 @@ def _closed_form_plain1(ws: WhittleState, b: LazyBelief, a: int, d: int) -> floa
         if b.version[c] == 0 and c != a:
             r_max = max(r_max, b.root_r[c, d])
             break
-    j = grid_index_below(r_max, ws.lam, ws.lam.shape[0] - 2)
+    j = grid_index_below(r_max, ws.lam[1], ws.lam.shape[0] - 2)
     v0 = _point(ws, a, 1, j)[0]
     v1 = _point(ws, a, 1, j + 1)[0]
     return min(v0, v1)
@@ -436,7 +436,7 @@ def _guess(ws: WhittleState, b: LazyBelief, x: int, d: int, t: int) -> int:
         else:
             r = ws.reward[ws.touched[i - size, TC_NODE]]
         keep_largest(top, t, r)
-    return grid_index_below(top[t - 1, 0], ws.lam, ws.lam.shape[0] - 1)
+    return grid_index_below(top[t - 1, 0], ws.lam[1], ws.lam.shape[0] - 1)
 
 
 @njit(cache=True)
@@ -494,7 +494,7 @@ def one_step_bound(ws: WhittleState, j: int, z: int, n: int) -> float:
     top = 0.0
     for i in range(n):
         top = max(top, ws.step_r[j, z, i])
-    k = grid_index_below(top, ws.lam, ws.lam.shape[0] - 2)
+    k = grid_index_below(top, ws.lam[1], ws.lam.shape[0] - 2)
     best = np.inf
     for jj in range(k, k + 2):
         lam = ws.lam[jj]
