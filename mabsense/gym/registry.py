@@ -1,0 +1,61 @@
+"""The registered Gymnasium ids: the paper's 6 x 6 instances, and any problem.
+
+* ``mabsense/Monitoring-v0``: ``MonitoringEnv(problem=...)``, any problem file,
+  ``Monitoring`` or ``FactoredProblem``;
+* ``mabsense/Monitoring-Case1-v0``: Case 1 (r_i = identity);
+* ``mabsense/Monitoring-Case2-v0``: Case 2 with the medium dynamics (r_i = w_i);
+* ``mabsense/Monitoring-Case2Slow-v0`` and ``mabsense/Monitoring-Case2Fast-v0``: Case 2
+  with the slow and the fast dynamics.
+
+The paper's instances (Section VI) are the random ones of
+``fast/experiments/instances.py``: ``paper_instance(np.random.default_rng(0), case)`` on
+the 6 x 6 grid with q_minus = q_plus = 0.05 and gamma = 0.95, case ``"1"``,
+``"2-medium"``, ``"2-slow"`` or ``"2-fast"``; with seed 0 the agent starts in cell 30
+(row 5, column 0).  They are tests/problems/paper_6x6_case1.json and
+paper_6x6_case2_medium.json, written by ``python -m mabsense.fast.experiments.instances
+1 0 ...`` (and ``2-medium 0``).  ``seed`` picks another instance of the same case.
+Every keyword of :class:`~mabsense.gym.env.MonitoringEnv` passes through
+``gymnasium.make``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from mabsense.fast.experiments.instances import CASES, paper_instance
+from mabsense.gym.env import MonitoringEnv
+
+__all__ = ["PAPER_IDS", "make_paper_env", "register_envs"]
+
+#: Registered id -> the case of ``paper_instance``.
+PAPER_IDS = {
+    "mabsense/Monitoring-Case1-v0": "1",
+    "mabsense/Monitoring-Case2-v0": "2-medium",
+    "mabsense/Monitoring-Case2Slow-v0": "2-slow",
+    "mabsense/Monitoring-Case2Fast-v0": "2-fast",
+}
+GENERIC_ID = "mabsense/Monitoring-v0"
+
+
+def make_paper_env(case: str = "1", seed: int = 0, **kwargs: Any) -> MonitoringEnv:
+    """The environment of ``paper_instance(np.random.default_rng(seed), case)`` (6 x 6)."""
+    if case not in CASES:
+        raise ValueError(f"case: expected one of {sorted(CASES)}, got {case!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+    return MonitoringEnv(paper_instance(np.random.default_rng(seed), case), **kwargs)
+
+
+def register_envs() -> None:
+    """Register the ids of the module docstring with Gymnasium (once per process)."""
+    ids = {GENERIC_ID: ("mabsense.gym.env:MonitoringEnv", {})}
+    ids.update(
+        (name, ("mabsense.gym.registry:make_paper_env", {"case": case}))
+        for name, case in PAPER_IDS.items()
+    )
+    for name, (entry_point, kwargs) in ids.items():
+        if name not in gymnasium.registry:
+            gymnasium.register(id=name, entry_point=entry_point, kwargs=kwargs)
