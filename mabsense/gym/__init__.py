@@ -26,9 +26,10 @@ except ImportError as error:  # pragma: no cover - exercised in a subprocess by 
 
 from mabsense.gym.env import CellActions, MonitoringEnv
 from mabsense.gym.registry import PAPER_IDS, make_paper_env, register_envs
-from mabsense.interop.oracle import Oracle, Score, episode_regret, score
+from mabsense.interop.oracle import OPTIMAL_TOLERANCE, Oracle, Score, episode_regret, score
 
 __all__ = [
+    "OPTIMAL_TOLERANCE",
     "PAPER_IDS",
     "CellActions",
     "MonitoringEnv",

@@ -68,7 +68,7 @@ import mabsense
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.interop import cells
-from mabsense.interop.oracle import Oracle, Score, score
+from mabsense.interop.oracle import METHODS, Oracle, Score, score
 from mabsense.reference.domains import Monitoring
 
 __all__ = ["REWARDS", "CellActions", "MonitoringEnv", "as_problem"]
@@ -80,11 +80,13 @@ REWARDS = ("information", "entropy")
 class CellActions(spaces.Discrete):
     """Discrete(M) over the cells, whose ``sample()`` without a mask draws a valid action.
 
-    ``sample(mask=info["action_mask"])`` is uniform over A(x), as for any Discrete space.
-    Without a mask it is uniform over A(x) and A(x0) together, A(x) intersected with
-    A(x0) (or A(x) alone where they are disjoint), so that an action drawn before a
-    reset is still valid after it: Gymnasium's ``check_env`` draws an action, resets,
-    then steps with it.  The environment keeps both masks (``allowed_mask``, ``start_mask``).
+    ``sample(mask=info["action_mask"])`` is uniform over A(x), as for any Discrete space:
+    that is the uniformly random policy.  Without a mask it is uniform over the cells
+    valid both at the agent's cell and at the start cell, A(x) intersected with A(x0)
+    (A(x) alone where they are disjoint), so that an action drawn before a reset is still
+    valid after it: Gymnasium's ``check_env`` draws an action, resets, then steps with it,
+    and a step refuses any cell outside A(x).  The environment keeps both masks
+    (``allowed_mask``, ``start_mask``).
     """
 
     def __init__(self, n: int, start_mask: np.ndarray) -> None:
@@ -168,6 +170,10 @@ class MonitoringEnv(gymnasium.Env):
             raise ValueError(f"observe_belief: expected True or False, got {observe_belief!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: expected None or 'ansi', got {render_mode!r}")
+        if oracle_method not in METHODS:
+            raise ValueError(
+                f"oracle_method: expected one of {list(METHODS)}, got {oracle_method!r}"
+            )
         self._oracle = None
         if oracle_horizon is not None:
             self._oracle = Oracle(_positive_int("oracle_horizon", oracle_horizon), oracle_method)

@@ -12,7 +12,8 @@ Needs the ``pomdp`` extra: ``pip install 'mabsense[pomdp]'`` (pomdp-py >= 1.3).
     action = planner.plan(agent)   # a Sense(cell)
 
 * ``mabsense.pomdp.models`` — the belief-MDP models (the reading is in its docstring),
-  :func:`make_agent`, :func:`make_environment`, :func:`replan`;
+  :func:`make_agent`, :func:`make_environment`, :func:`update_agent`,
+  :func:`replan`;
 * ``mabsense.pomdp.compare`` — one root decision of pomdp-py (:func:`decide`), and
   ``python -m mabsense.pomdp.compare``: speed and agreement against mabsense's own POMCP
   at equal simulations, judged by exhaustive search.
@@ -35,6 +36,7 @@ from mabsense.pomdp.models import (
     make_environment,
     replan,
     root_values,
+    update_agent,
 )
 
 __all__ = [
@@ -47,4 +49,5 @@ __all__ = [
     "make_environment",
     "replan",
     "root_values",
+    "update_agent",
 ]

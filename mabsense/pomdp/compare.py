@@ -8,10 +8,13 @@ as the registered Gymnasium ids), at ``beliefs`` random beliefs (x uniform over 
 cells, P(Y_i = 1) ~ U[0, 1], from ``default_rng(seed + 1)``), every planner decides once
 per belief with the same number of simulations and the same settings: T = ``horizon``
 decisions, UCB1 constant c = ``exploration`` nats, uniform random rollouts, discount
-gamma of the problem.  The planners:
+gamma of the problem, and each planner its own generator ``default_rng([seed, n, i])`` at
+belief i.  The planners:
 
 * ``pomdp-py POUCT`` and ``pomdp-py POMCP``: ``pomdp_py.POUCT`` / ``pomdp_py.POMCP``
-  with ``max_depth = T`` on the belief-MDP models of ``mabsense.pomdp.models``;
+  with ``max_depth = T`` on the belief-MDP models of ``mabsense.pomdp.models`` (from one
+  seed they build the same tree: POMCP is POUCT plus particles, and the belief is a
+  point mass; so they differ in speed only);
 * ``mabsense POMCP``: ``mabsense.plan(mabsense.POMCP(n, c), ...)``, UCT over the same
   belief MDP in numba (fast/search/pomcp.py).
 
@@ -136,11 +139,13 @@ def bench(
         chosen: dict[str, list[int]] = {}
         speed: dict[str, list[float]] = {}
         for i, b in enumerate(points):
-            rng = np.random.default_rng([seed, n, i])
-            d = mabsense.plan(mabsense.POMCP(n, exploration), problem, b, horizon, rng=rng)
+            stream = [seed, n, i]  # each planner its own generator, from the same seed
+            settings = mabsense.POMCP(n, exploration)
+            d = mabsense.plan(settings, problem, b, horizon, rng=np.random.default_rng(stream))
             chosen.setdefault("mabsense POMCP", []).append(d.action)
             speed.setdefault("mabsense POMCP", []).append(n / d.seconds)
             for planner in PLANNERS:
+                rng = np.random.default_rng(stream)
                 p = decide(problem, b, horizon, n, rng, exploration=exploration, planner=planner)
                 name = f"pomdp-py {planner.upper()}"
                 chosen.setdefault(name, []).append(p.action)

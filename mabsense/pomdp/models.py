@@ -33,17 +33,21 @@ environment and the closed loop do.  So pomdp-py's usual loop runs unchanged:
     action = planner.plan(agent)
     reward = env.state_transition(action, execute=True)
     observation = env.provide_observation(agent.observation_model, action)
-    agent.update_history(action, observation)
-    planner.update(agent, action, observation)   # the tree's subtree: h shrinks by one
+    update_agent(agent, action, observation)      # history; b <- tau(b, a, z), h <- h - 1
+    planner.update(agent, action, observation)    # the tree's subtree
 
-which plays the T-step mission of eq. (3); :func:`replan` instead sets the agent's belief
-to the new b with h = T again and drops the tree (receding horizon, as the closed loop).
+which plays the T-step mission of eq. (3).  POUCT leaves the belief to the caller
+(:func:`update_agent`); for POMCP pomdp-py's own ``agent.update_history`` then
+``planner.update`` suffice (it sets the same point mass from its particles).
+:func:`replan` instead sets the agent's belief to the new b with h = T again and drops
+the tree (receding horizon, as the closed loop).  POMCP raises "Particle deprivation"
+when the real z was never simulated after the real action; :func:`replan` then goes on.
 
 Randomness: every draw comes from the ``np.random.Generator`` given to the constructors
 (z in the models, rollout actions, the truth); pomdp-py's ``Particles.random`` uses
 Python's ``random`` module, but only to pick among identical particles.  pomdp-py keeps
-values and the discount as C floats (float32): Q estimates and gamma are rounded to about
-7 digits inside its tree.
+rewards, values and the discount as C floats (float32): the rewards it passes on, its Q
+estimates and gamma are rounded to about 7 digits.
 """
 
 from __future__ import annotations
@@ -76,6 +80,7 @@ __all__ = [
     "make_environment",
     "replan",
     "root_values",
+    "update_agent",
 ]
 
 REWARDS = ("information", "entropy")
@@ -137,10 +142,14 @@ class BeliefState(pomdp_py.State):
 
 
 class WorldState(BeliefState):
-    """The environment's state: s and the hidden truth y (never shown to the agent)."""
+    """The environment's state: b, z and the hidden truth y (never shown to the agent).
 
-    def __init__(self, belief: Belief, z: int | None, steps_left: int, truth: np.ndarray) -> None:
-        super().__init__(belief, z, steps_left)
+    The environment does not count decisions (its missions have no horizon), so its
+    ``steps_left`` is always 0 and its reward model is not the finite-horizon one.
+    """
+
+    def __init__(self, belief: Belief, z: int | None, truth: np.ndarray) -> None:
+        super().__init__(belief, z, 0)
         self.truth = np.array(truth)
         self.truth.flags.writeable = False
 
@@ -161,21 +170,25 @@ class _Expander:
     def __init__(self, problem: FactoredProblem) -> None:
         self.problem = problem
         self.model = cells.cell_model(problem)
+        self.allowed = [frozenset(problem.action_set(x)) for x in range(problem.cells)]
         self._cached = functools.lru_cache(maxsize=CACHE_SIZE)(self._expand)
 
-    def expand(self, state: BeliefState, action: object) -> _Expansion:
-        """The expansion of (state, action); ValueError for an action that is not a
-        :class:`Sense` of A(x)."""
-        cell = getattr(action, "cell", None)
-        if not isinstance(action, Sense) or cell is None:
+    def cell(self, state: BeliefState, action: object) -> int:
+        """The cell of ``action``; ValueError unless it is a :class:`Sense` of A(x)."""
+        if not isinstance(action, Sense):
             raise ValueError(f"action: expected a Sense, got {action!r}")
-        return self._cached(state, cell)
+        x = state.belief.x
+        if action.cell not in self.allowed[x]:
+            allowed = self.problem.action_set(x)
+            raise ValueError(f"action {action.cell} is not in A(x) = {allowed} for x = {x}")
+        return action.cell
+
+    def expand(self, state: BeliefState, action: object) -> _Expansion:
+        """The expansion of (state, action), checked by :meth:`cell`."""
+        return self._cached(state, self.cell(state, action))
 
     def _expand(self, state: BeliefState, cell: int) -> _Expansion:
         b = state.belief
-        allowed = self.problem.action_set(b.x)
-        if cell not in allowed:
-            raise ValueError(f"action {cell} is not in A(x) = {allowed} for x = {b.x}")
         children = mabsense.successors(self.problem, b, cell)
         predicted = cells.predict(self.model, cells.marginals(b), cell)[cell]
         return _Expansion(
@@ -202,8 +215,10 @@ class BeliefTransition(pomdp_py.TransitionModel):
         self.rng = rng
 
     def sample(self, state: BeliefState, action: Sense) -> BeliefState:
-        """One successor; the state itself at h = 0."""
+        """One successor; the state itself at h = 0.  ValueError for an action that is not
+        a Sense of A(x)."""
         if state.steps_left <= 0:
+            self.expander.cell(state, action)
             return state
         e = self.expander.expand(state, action)
         return e.children[_pick(e, self.rng)]
@@ -211,6 +226,7 @@ class BeliefTransition(pomdp_py.TransitionModel):
     def probability(self, next_state: BeliefState, state: BeliefState, action: Sense) -> float:
         """p(z | b, a) when ``next_state`` is tau(b, a, z) with h - 1, else 0."""
         if state.steps_left <= 0:
+            self.expander.cell(state, action)
             return float(next_state == state)
         e = self.expander.expand(state, action)
         low = 0.0
@@ -239,16 +255,26 @@ class ReadingModel(pomdp_py.ObservationModel):
 
 
 class InformationReward(pomdp_py.RewardModel):
-    """R(s, a, s') = R(b, a) of eq. (2), or the realised entropy reduction; 0 at h = 0."""
+    """R(s, a, s') = R(b, a) of eq. (2), or the realised entropy reduction.
 
-    def __init__(self, expander: _Expander, kind: str = "information") -> None:
+    ``finite`` (the agent's models): 0 once no decisions are left (h = 0); the
+    environment's model has ``finite=False`` and scores every step.
+    """
+
+    def __init__(
+        self, expander: _Expander, kind: str = "information", *, finite: bool = True
+    ) -> None:
         if kind not in REWARDS:
             raise ValueError(f"reward: expected one of {list(REWARDS)}, got {kind!r}")
         self.expander = expander
         self.kind = kind
+        self.finite = finite
 
     def sample(self, state: BeliefState, action: Sense, next_state: BeliefState) -> float:
-        if state.steps_left <= 0:
+        """The step's reward (class docstring); ValueError for an action that is not a
+        Sense of A(x)."""
+        if self.finite and state.steps_left <= 0:
+            self.expander.cell(state, action)
             return 0.0
         e = self.expander.expand(state, action)
         if self.kind == "information":
@@ -311,7 +337,7 @@ class TruthTransition(pomdp_py.TransitionModel):
         truth = cells.step_truth(self.model, state.truth, cell, self.rng)
         z = cells.observe(self.model, truth, cell, self.rng)
         belief = mabsense.update(self.problem, state.belief, cell, z)
-        return WorldState(belief, z, max(state.steps_left - 1, 0), truth)
+        return WorldState(belief, z, truth)
 
 
 def make_agent(
@@ -346,33 +372,45 @@ def make_agent(
 
 
 def make_environment(
-    problem: FactoredProblem,
-    rng: np.random.Generator,
-    *,
-    horizon: int = 0,
-    reward: str = "information",
+    problem: FactoredProblem, rng: np.random.Generator, *, reward: str = "information"
 ) -> pomdp_py.Environment:
-    """A pomdp-py Environment at b_0 with a hidden truth y_0 ~ prior drawn from ``rng``.
-
-    ``horizon`` is only carried in the state (the environment never stops by itself);
-    ``reward`` is as in :func:`make_agent`.
-    """
+    """A pomdp-py Environment at b_0 with a hidden truth y_0 ~ prior drawn from ``rng``
+    (:class:`WorldState`, :class:`TruthTransition`); ``reward`` as in :func:`make_agent`."""
     model = cells.cell_model(problem)
     truth = cells.initial_truth(model, rng)
-    state = WorldState(problem.initial_belief(), None, horizon, truth)
-    return pomdp_py.Environment(
-        state, TruthTransition(problem, rng), InformationReward(_Expander(problem), reward)
-    )
+    state = WorldState(problem.initial_belief(), None, truth)
+    rewards = InformationReward(_Expander(problem), reward, finite=False)
+    return pomdp_py.Environment(state, TruthTransition(problem, rng), rewards)
+
+
+def _next_state(
+    agent: pomdp_py.Agent, action: Sense, observation: Reading, steps_left: int | None
+) -> BeliefState:
+    (state,) = set(agent.belief.particles)
+    problem = agent.transition_model.expander.problem
+    belief = mabsense.update(problem, state.belief, action.cell, observation.z)
+    left = state.steps_left - 1 if steps_left is None else steps_left
+    return BeliefState(belief, observation.z, max(left, 0))
+
+
+def update_agent(agent: pomdp_py.Agent, action: Sense, observation: Reading) -> None:
+    """The T-step mission: b <- tau(b, a, z) with one decision fewer left, and the history.
+
+    Then ``planner.update(agent, action, observation)`` keeps the tree's subtree, as in
+    pomdp-py's usual loop (POMCP's update sets the same point mass from its particles).
+    """
+    state = _next_state(agent, action, observation, None)
+    agent.update_history(action, observation)
+    agent.set_belief(pomdp_py.Particles([state]))
 
 
 def replan(agent: pomdp_py.Agent, action: Sense, observation: Reading, horizon: int) -> None:
     """Receding horizon: b <- tau(b, a, z) with ``horizon`` decisions left again, and the
-    agent's search tree dropped (call instead of ``planner.update``)."""
-    (state,) = set(agent.belief.particles)
-    problem = agent.transition_model.expander.problem
-    belief = mabsense.update(problem, state.belief, action.cell, observation.z)
+    agent's search tree dropped (call it instead of ``planner.update``: the subtree's
+    statistics are for one decision fewer)."""
+    state = _next_state(agent, action, observation, horizon)
     agent.update_history(action, observation)
-    agent.set_belief(pomdp_py.Particles([BeliefState(belief, observation.z, horizon)]))
+    agent.set_belief(pomdp_py.Particles([state]))
     if hasattr(agent, "tree"):
         agent.tree = None
 
