@@ -205,6 +205,17 @@ def test_render_ansi_draws_the_grid_with_the_agent_in_brackets() -> None:
 # -- the truth, the sensor and the rewards -----------------------------------------------
 
 
+def test_beliefs_round_trip_through_their_marginals() -> None:
+    problem = FactoredProblem.from_monitoring(CASES["3x2-case1"])
+    b = mabsense.update(problem, problem.initial_belief(), 1, 1)
+    again = cells.belief_of(b.x, cells.marginals(b))
+    assert again.x == b.x and np.array_equal(again.p, b.p)
+    with pytest.raises(ValueError, match=r"^belief: expected an \(M, 2\) array"):
+        cells.belief_of(0, b.p)
+    with pytest.raises(ValueError, match=r"^belief: every row must be a distribution"):
+        cells.belief_of(0, np.full((6, 2), 0.6))
+
+
 def test_readings_of_a_noiseless_sensor_are_the_truth_and_case1_cells_rest() -> None:
     base = FactoredProblem.from_monitoring(CASES["3x2-case1"])
     problem = dataclasses.replace(base, q_minus=0.0, q_plus=0.0)
@@ -358,6 +369,8 @@ def test_registered_ids_are_the_committed_paper_instances(env_id: str, file: str
     for name in ("prior", "sensed", "rest", "actions"):
         np.testing.assert_array_equal(getattr(made, name), getattr(committed, name))
     assert (made.x0, made.gamma, made.q_minus) == (committed.x0, committed.gamma, 0.05)
+    other = gymnasium.make(env_id, instance=1).unwrapped.problem
+    assert not np.array_equal(other.prior, committed.prior)
 
 
 def test_importing_without_gymnasium_names_the_extra() -> None:

@@ -183,11 +183,15 @@ class MonitoringEnv(gymnasium.Env):
         self._cells = cells.cell_model(self.problem)
         m, n, z = self._cells.cells, self._cells.states, self._cells.observations
         self.no_observation = z
-        observation = {"cell": spaces.Discrete(m), "z": spaces.Discrete(z + 1)}
+        observation: dict[str, spaces.Space] = {
+            "cell": spaces.Discrete(m),
+            "z": spaces.Discrete(z + 1),
+        }
         if observe_belief:
             observation["belief"] = spaces.Box(0.0, 1.0, shape=(m, n), dtype=np.float64)
         self.observation_space = spaces.Dict(observation)
-        self.action_space = CellActions(m, self._mask(self.problem.x0))
+        self._actions = CellActions(m, self._mask(self.problem.x0))
+        self.action_space = self._actions
         self._belief: Belief | None = None
         self._truth = np.zeros(m, dtype=np.int64)
         self._z = z
@@ -235,7 +239,7 @@ class MonitoringEnv(gymnasium.Env):
         self._belief = self.problem.initial_belief()
         self._z = self.no_observation
         self._t = 0
-        self.action_space.allowed_mask = self._mask(self._belief.x)
+        self._actions.allowed_mask = self._mask(self._belief.x)
         return self._observation(), {"action_mask": self._mask(self._belief.x)}
 
     def step(self, action: object) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
@@ -255,7 +259,7 @@ class MonitoringEnv(gymnasium.Env):
             reward = float(cells.entropy(predicted) - cells.entropy(posterior))
         self._belief = after
         self._t += 1
-        self.action_space.allowed_mask = self._mask(after.x)
+        self._actions.allowed_mask = self._mask(after.x)
         info: dict[str, Any] = {"action_mask": self._mask(after.x), "information": information}
         if judged is not None:
             info.update(self._oracle_info(judged, a))

@@ -13,7 +13,9 @@ the 6 x 6 grid with q_minus = q_plus = 0.05 and gamma = 0.95, case ``"1"``,
 ``"2-medium"``, ``"2-slow"`` or ``"2-fast"``; with seed 0 the agent starts in cell 30
 (row 5, column 0).  They are tests/problems/paper_6x6_case1.json and
 paper_6x6_case2_medium.json, written by ``python -m mabsense.fast.experiments.instances
-1 0 ...`` (and ``2-medium 0``).  ``seed`` picks another instance of the same case.
+1 0 ...`` (and ``2-medium 0``).  ``instance=k`` picks another instance of the same case,
+``paper_instance(np.random.default_rng(k), case)`` (it does not seed episodes: that is
+``reset(seed=...)``).
 Every keyword of :class:`~mabsense.gym.env.MonitoringEnv` passes through
 ``gymnasium.make``.
 """
@@ -40,18 +42,21 @@ PAPER_IDS = {
 GENERIC_ID = "mabsense/Monitoring-v0"
 
 
-def make_paper_env(case: str = "1", seed: int = 0, **kwargs: Any) -> MonitoringEnv:
-    """The environment of ``paper_instance(np.random.default_rng(seed), case)`` (6 x 6)."""
+def make_paper_env(case: str = "1", instance: int = 0, **kwargs: Any) -> MonitoringEnv:
+    """The environment of ``paper_instance(np.random.default_rng(instance), case)`` (6 x 6);
+    ``kwargs`` go to :class:`~mabsense.gym.env.MonitoringEnv`."""
     if case not in CASES:
         raise ValueError(f"case: expected one of {sorted(CASES)}, got {case!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
-    return MonitoringEnv(paper_instance(np.random.default_rng(seed), case), **kwargs)
+    if isinstance(instance, bool) or not isinstance(instance, int) or instance < 0:
+        raise ValueError(f"instance: expected an integer >= 0, got {instance!r}")
+    return MonitoringEnv(paper_instance(np.random.default_rng(instance), case), **kwargs)
 
 
 def register_envs() -> None:
     """Register the ids of the module docstring with Gymnasium (once per process)."""
-    ids = {GENERIC_ID: ("mabsense.gym.env:MonitoringEnv", {})}
+    ids: dict[str, tuple[str, dict[str, Any]]] = {
+        GENERIC_ID: ("mabsense.gym.env:MonitoringEnv", {})
+    }
     ids.update(
         (name, ("mabsense.gym.registry:make_paper_env", {"case": case}))
         for name, case in PAPER_IDS.items()

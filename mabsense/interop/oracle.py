@@ -176,13 +176,14 @@ def episode_regret(steps: Iterable[float | Mapping[str, object]], gamma: float =
         raise ValueError(f"gamma: expected a number in [0, 1], got {gamma!r}")
     total, weight = 0.0, 1.0
     for t, step in enumerate(steps):
+        regret: object = step
         if isinstance(step, Mapping):
             if "oracle_regret" not in step:
                 raise ValueError(
                     f"steps[{t}]: the info has no 'oracle_regret' (make the env with "
                     "oracle_horizon=T)"
                 )
-            step = step["oracle_regret"]
-        total += weight * float(step)
+            regret = step["oracle_regret"]
+        total += weight * float(regret)  # type: ignore[arg-type]
         weight *= gamma
     return total

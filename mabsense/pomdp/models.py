@@ -330,10 +330,10 @@ class TruthTransition(pomdp_py.TransitionModel):
     def sample(self, state: WorldState, action: Sense) -> WorldState:
         """y' by eq. (11), z by eq. (12) and tau(b, a, z); ValueError for an action that
         is not a Sense of A(x)."""
-        cell = getattr(action, "cell", None)
         allowed = self.problem.action_set(state.belief.x)
-        if not isinstance(action, Sense) or cell not in allowed:
+        if not isinstance(action, Sense) or action.cell not in allowed:
             raise ValueError(f"action {action!r} is not a Sense of A(x) = {allowed}")
+        cell = action.cell
         truth = cells.step_truth(self.model, state.truth, cell, self.rng)
         z = cells.observe(self.model, truth, cell, self.rng)
         belief = mabsense.update(self.problem, state.belief, cell, z)
