@@ -9,7 +9,8 @@
     obs, reward, terminated, truncated, info = env.step(action)
     info["oracle_regret"]  # V*_4(b) - Q*_4(b, action), nats
 
-The mission is the closed loop of fast/simulate/loop.py: the hidden truth y_0 is drawn
+The mission is that of the closed loop (fast/simulate/loop.py; only the random streams
+differ, see Randomness): the hidden truth y_0 is drawn
 from the prior; at step t the agent at x_t with belief b_t chooses a cell a_t of
 A(x_t) = {x_t} + N(x_t) and is rewarded; the truth moves by eq. (11) (cell a_t by w_a,
 every other cell by r_i); z_t is drawn by eq. (12) from the new truth of cell a_t; then
@@ -28,8 +29,8 @@ Reward.  ``reward="information"`` (default): R(b_t, a_t) = I(Y'; Z' | a_t) of eq
 nats, the expected information of the step that the paper's planners maximise
 (``mabsense.mutual_information``).  ``reward="entropy"``: the realised entropy reduction
 H(b_pred) - H(b_{t+1}), with b_pred the prediction of b_t under a_t before z.  Both
-beliefs are products that differ in cell a_t alone, so it is H(Y'_a) - H(Y'_a | z_t) on
-that cell; it is negative after a surprising z, and its expectation over z is
+beliefs are products that differ in cell a_t alone, so it is H(Y'_a) - H(Y'_a | Z' = z_t)
+on that cell; it is negative after a surprising z, and its expectation over z is
 H(Y'_a) - H(Y'_a | Z') = I(Y'_a; Z') = R(b_t, a_t) (eqs. 2 and 10;
 tests/test_gym.py::test_entropy_reward_averages_to_the_information).
 ``info["information"]`` holds R(b_t, a_t) whichever reward is chosen.

@@ -20,8 +20,8 @@ is P(Y_i = 1) and column 0 its complement, a chain (p01, p11) is the matrix
 1 - q_plus]].  Only :func:`cell_model`, :func:`observation_count`, :func:`marginals` and
 :func:`belief_of` say so; when issue 18 brings n-state cells and |Z|-ary sensors they
 are what changes (a cell with fewer states than the widest one then pads its row with
-zeros).  The Bayes filter
-and the reward stay those of ``mabsense.update`` and ``mabsense.mutual_information``.
+zeros).  The Bayes filter and the reward stay those of ``mabsense.update`` and
+``mabsense.mutual_information``.
 """
 
 from __future__ import annotations
