@@ -25,17 +25,20 @@ product of per-cell marginals (the Corollary, eqs. 9-10), and p(z' | b, a)
 depends on the marginal of the sensed cell a only, which depends on that cell's
 own history only.  Write den(x) for the denominator of x, and for cell i
 
-    P_i = den(prior_i),   C_i = lcm(den of w_i's and r_i's p01, p11),
-    O   = lcm(den(q_minus), den(q_plus)).
+    P_i = lcm(den of b_0(y_i)),   C_i = lcm(den of the entries of w_i and r_i),
+    O_i = lcm(den of the entries of cell i's likelihood p(z' | y'_i))
+
+(for a binary cell: den(prior_i), the denominators of p01, p11 and lcm(den(q_minus),
+den(q_plus)); the argument holds for n_i values and |Z| readings alike).
 
 After d steps with n <= d observations of cell i, the unnormalised marginal
-P(y_i, its observations) has denominator dividing P_i C_i^d O^n; an observation
+P(y_i, its observations) has denominator dividing P_i C_i^d O_i^n; an observation
 probability at depth d is the ratio of two such numbers (d + 1 and d steps), so in
-lowest terms its numerator and denominator are at most P_i C_i^(d+1) O^(n+1) <=
-P_i C_i^T O^T (probabilities are <= 1, d < T).  Every integer factored at horizon T
+lowest terms its numerator and denominator are at most P_i C_i^(d+1) O_i^(n+1) <=
+P_i C_i^T O_i^T (probabilities are <= 1, d < T).  Every integer factored at horizon T
 therefore has at most
 
-    D(T) = max_i floor(log10 P_i + T (log10 C_i + log10 O)) + 1
+    D(T) = max_i floor(log10 P_i + T (log10 C_i + log10 O_i)) + 1
 
 decimal digits (:func:`exact_digits`; the noise terms ln q_minus etc. are smaller).
 This bounds digits, not time: sympy's factoring time depends on the second
@@ -51,18 +54,18 @@ attained on some).
 Work and memory of the exact reference.  It builds the joint kernels p(y' | y, a)
 of every action, K_a = prod_i (s_i0 + s_i1) entries for action a, where s_iv is
 the number of next values of cell i's chain (w_i for i = a, else r_i) from value v
-(2^(M+1) in Case 1, 4^M in Case 2), each a product of M Fractions; then at each
-belief node it propagates the joint belief through one kernel per action.  So
+(2^(M+1) in Case 1, 4^M in Case 2 for binary cells), each a product of M Fractions;
+then at each belief node it propagates the joint belief through one kernel per action.  So
 
     work = FRACTION_OPS * M * sum_a K_a + N * (max_a K_a + NODE_OPS)
 
 integer operations (:func:`exact_work`, N the belief nodes), and the memory is
-KERNEL_BYTES per kernel entry plus, per belief node, NODE_BYTES and 2^M entries of
-ENTRY_BYTES + DIGIT_BYTES * D (:func:`exact_memory`).  The constants were fitted on
-``mabsense exact`` runs (peak memory is checked by
-tests/test_faults_limits.py::test_exact_memory_estimate_covers_a_run) and carry a
-margin; MAX_WORK = 1e8 lets every instance of ``mabsense bench --exact`` run (the
-largest, 2x2 Case 2 at T = 4, is 3.6e7) and refuses a 3x3 Case 2 grid at T = 1
+KERNEL_BYTES per kernel entry plus, per belief node, NODE_BYTES and prod_i n_i (2^M for
+binary cells) entries of ENTRY_BYTES + DIGIT_BYTES * D (:func:`exact_memory`).  The
+constants were fitted on ``mabsense exact`` runs (peak memory is checked by
+tests/test_faults_limits.py::test_exact_memory_estimate_covers_a_run) and carry a margin;
+MAX_WORK = 1e8 lets every instance of ``mabsense bench --exact`` run (the largest, 2x2
+Case 2 at T = 4, is 3.6e7) and refuses a 3x3 Case 2 grid at T = 1
 (5.4e8; it took minutes and 1.5 GB before this limit).  Both are compared with stated
 limits (--max-work; --max-memory, else the smaller of DEFAULT_MEMORY and the
 machine's available memory, :func:`memory_limit`).
@@ -77,7 +80,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
-from mabsense.reference.domains import MAX_KERNEL_ENTRIES, Monitoring, chain_kernel
+from mabsense.reference.domains import MAX_KERNEL_ENTRIES, Monitoring
 from mabsense.reference.model import MAX_JOINT_STATES, MOMDP
 
 __all__ = [
@@ -290,9 +293,10 @@ def exact_tree_size(problem: MOMDP, horizon: int, cap: int | None = None) -> int
 
 def monitoring_tree_size(spec: Monitoring, horizon: int, cap: int | None = None) -> int:
     """:func:`exact_tree_size` of ``spec.to_momdp()``, from the spec alone (the joint
-    MOMDP is not built: internal states are cells, f_a(x) = a, |Z| = 2)."""
-    tree = belief_tree_size(spec.x0, spec.actions, 2, horizon, cap)
-    return _with_relaxed(tree, 2 * spec.cells, horizon, cap)
+    MOMDP is not built: internal states are cells, f_a(x) = a, |Z| readings)."""
+    z = spec.observations
+    tree = belief_tree_size(spec.x0, spec.actions, z, horizon, cap)
+    return _with_relaxed(tree, z * spec.cells, horizon, cap)
 
 
 def _with_relaxed(tree: int, branching: int, horizon: int, cap: int | None) -> int:
@@ -307,11 +311,9 @@ def kernel_entries(spec: Monitoring) -> list[int]:
     """K_a for every action a: the entries of the joint kernel p(y' | y, a) (module docstring)."""
     moves = []
     for i in range(spec.cells):
+        cell = spec.cell(i)
         moves.append(
-            tuple(
-                sum(1 for row in chain_kernel(chain) for p in row if p)
-                for chain in (spec.sensed[i], spec.rest_chain(i))
-            )
+            tuple(sum(1 for row in kernel for p in row if p) for kernel in (cell.sensed, cell.rest))
         )
     out = []
     for a in range(spec.cells):
@@ -335,7 +337,7 @@ class DigitsBound:
     Attributes:
         digits: D(T), at most this many decimal digits in every integer factored.
         cell: the cell i attaining the maximum.
-        prior: log10 P_i, chain: log10 C_i, noise: log10 O (decimal digits, as floats).
+        prior: log10 P_i, chain: log10 C_i, noise: log10 O_i (decimal digits, as floats).
     """
 
     digits: int
@@ -352,11 +354,12 @@ def _den_log10(*values: Fraction) -> float:
 def exact_digits(spec: Monitoring, horizon: int) -> DigitsBound:
     """D(T): an upper bound on the decimal digits of every integer the exact reference
     factors at ``horizon`` (module docstring), from the denominators of the inputs."""
-    noise = _den_log10(spec.q_minus, spec.q_plus)
     best = None
     for i in range(spec.cells):
-        prior = _den_log10(spec.prior[i])
-        chain = _den_log10(*spec.sensed[i], *spec.rest_chain(i))
+        cell = spec.cell(i)
+        prior = _den_log10(*cell.prior)
+        chain = _den_log10(*(v for k in (cell.sensed, cell.rest) for row in k for v in row))
+        noise = _den_log10(*(v for row in cell.likelihood for v in row))
         log10 = prior + horizon * (chain + noise)
         digits = math.floor(log10 + 1e-9) + 1
         if best is None or digits > best.digits:
@@ -367,7 +370,7 @@ def exact_digits(spec: Monitoring, horizon: int) -> DigitsBound:
 def exact_memory(spec: Monitoring, nodes: int, digits: int) -> int:
     """Estimated peak bytes of ``mabsense exact`` over ``nodes`` belief nodes whose
     integers have up to ``digits`` digits (module docstring; an estimate with a margin)."""
-    per_node = NODE_BYTES + 2**spec.cells * (ENTRY_BYTES + DIGIT_BYTES * digits)
+    per_node = NODE_BYTES + spec.joint_size * (ENTRY_BYTES + DIGIT_BYTES * digits)
     return KERNEL_BYTES * sum(kernel_entries(spec)) + nodes * per_node
 
 
@@ -380,12 +383,13 @@ def check_exact_tree(spec: Monitoring, horizon: int, max_nodes: int, mode: str =
     reference/factored/limits.py).  Counted without recursion, saturating above
     ``max_nodes``.  Raises :class:`LimitError` naming --max-nodes.
     """
+    z = spec.observations
     if mode == "joint":
         size = monitoring_tree_size(spec, horizon, cap=max_nodes)
     else:
-        size = belief_tree_size(spec.x0, spec.actions, 2, horizon, cap=max_nodes)
+        size = belief_tree_size(spec.x0, spec.actions, z, horizon, cap=max_nodes)
     if size > max_nodes:
-        estimate = describe_tree(spec.x0, spec.actions, 2, horizon, size, max_nodes)
+        estimate = describe_tree(spec.x0, spec.actions, z, horizon, size, max_nodes)
         which = "" if mode == "joint" else " for V* (factored mode, closed-form estimate)"
         raise LimitError(
             "horizon",
@@ -438,8 +442,8 @@ def check_exact(
     joint space, as ``to_momdp`` would) stating the estimate, the limit and the
     option that raises it.
     """
-    m = spec.cells
-    if m > MAX_JOINT_STATES.bit_length() - 1:
+    joint = spec.joint_size
+    if joint > MAX_JOINT_STATES:
         spec.to_momdp()  # raises its own "graph" error before building anything
     if sum(kernel_entries(spec)) > MAX_KERNEL_ENTRIES:
         raise LimitError(
@@ -455,7 +459,7 @@ def check_exact(
         raise LimitError(
             "horizon",
             f"about {format_count(work)} exact operations for {format_count(size)} belief nodes "
-            f"and {2**m} joint values at T={horizon} (limit {format_count(max_work)}, about a "
+            f"and {joint} joint values at T={horizon} (limit {format_count(max_work)}, about a "
             "minute; raise it with --max-work)",
         )
     memory = exact_memory(spec, size, bound.digits)
@@ -464,5 +468,5 @@ def check_exact(
         raise LimitError(
             "horizon",
             f"the exact reference would need about {format_bytes(memory)} for "
-            f"{format_count(size)} belief nodes of {2**m} joint values at T={horizon}; {stated}",
+            f"{format_count(size)} belief nodes of {joint} joint values at T={horizon}; {stated}",
         )

@@ -1,7 +1,6 @@
 """JSON problem files for the monitoring domain, read exactly.
 
-Format (every number may be a JSON number, a decimal string or "a/b"; all
-are read exactly, 0.05 -> 1/20; NaN and infinities are refused)::
+Two forms.  The *binary form* (the paper's cells: two values, the sensor of eq. 12)::
 
     {
       "domain": "monitoring",
@@ -14,15 +13,53 @@ are read exactly, 0.05 -> 1/20; NaN and infinities are refused)::
       "gamma": "19/20"
     }
 
-``"graph": {"nodes": M, "edges": [[i, j], ...]}`` may replace ``grid`` (cells
-0..M-1; ``nodes`` may also be the list [0, ..., M-1]).  ``prior`` and each
-p01/p11 entry may be a list (one per cell) or a single number for every cell.  An optional
-``"notes"`` object is kept as data and ignored by the model (counterexample
-files record their horizon and gap there).
+``prior`` and each p01/p11 entry may be a list (one per cell) or a single number for
+every cell.
+
+The *general form* (n-state cells, a |Z|-ary sensor) is a file with ``"states"``::
+
+    {
+      "domain": "monitoring", "grid": [3, 2], "x0": 4, "gamma": "9/10",
+      "states": 3,                          # n for every cell, or [n_0, n_1, ...]
+      "prior": [["1/2", "1/4", "1/4"], ...],   # per cell, or one distribution for all
+      "sensed": {"transition": [["9/10", "1/20", "1/20"], ["0", "4/5", "1/5"],
+                                ["0", "0", "1"]]},
+      "unsensed": "stationary",             # or "same", or {"transition": ...}
+      "sensor": {"likelihood": [["4/5", "3/20", "1/20"], ["1/10", "4/5", "1/10"],
+                                ["1/20", "3/20", "4/5"]]}
+    }
+
+* ``states``: n >= 2 for every cell, or a list with n_i per cell (at most
+  :data:`MAX_STATES`).
+* ``prior``: per cell a distribution over its n_i values (a list of lists), or one
+  distribution for every cell.
+* ``sensed.transition``: w_i, row = value now, column = value next (n_i x n_i, rows
+  sum to one exactly); one matrix for every cell or a list of matrices, one per cell.
+* ``unsensed``: ``"stationary"`` (Case 1), ``"same"`` (Case 2: the sensed chain) or
+  ``{"transition": ...}`` as ``sensed``.
+* ``sensor.likelihood``: p(z' | y') of the sensed cell after its transition, row =
+  value, column = observation (n_i x |Z|, rows sum to one); one matrix for every cell
+  or one per cell; |Z| >= 2 (at most :data:`MAX_OBSERVATIONS`) is the same for every
+  cell.
+
+A binary file written in the general form means exactly what its p01/p11/q_minus/q_plus
+form means: p01 = transition[0][1], p11 = transition[1][1], and the likelihood
+[[1 - q_minus, q_minus], [q_plus, 1 - q_plus]]; both read to the same (equal)
+:class:`~mabsense.reference.domains.Monitoring` (tests/test_problem_file.py
+``test_binary_file_in_general_form_is_the_same_problem``).  :func:`dumps` writes the
+binary form for a binary problem and the general form otherwise, so
+``loads(dumps(p)) == p``.  docs/guide/problem_files.md walks through both forms.
+
+Both forms: ``"graph": {"nodes": M, "edges": [[i, j], ...]}`` may replace ``grid``
+(cells 0..M-1; ``nodes`` may also be the list [0, ..., M-1]).  Every number may be a JSON
+number, a decimal string or "a/b"; all are read exactly, 0.05 -> 1/20; NaN and
+infinities are refused.  An optional ``"notes"`` object is kept as data and ignored by
+the model (counterexample files record their horizon and gap there).
 
 Files are parsed as data only (``json``, no eval, no pickle).  Any malformed
-file raises :class:`ProblemFileError` naming the field; the CLI turns it into
-exit code 2.  Checked by tests/test_problem_file.py (hypothesis-fed).
+file raises :class:`ProblemFileError` naming the field (e.g. ``sensed.transition[0][2]:
+sums to 9/10, not 1``); the CLI turns it into exit code 2.  Checked by
+tests/test_problem_file.py (hypothesis-fed, both forms).
 
 Sizes are checked before they are read: a file of more than :data:`MAX_FILE_BYTES`
 bytes is refused after reading that many (so ``/dev/zero`` is refused too), and a
@@ -48,6 +85,8 @@ __all__ = [
     "MAX_CELLS",
     "MAX_FILE_BYTES",
     "MAX_NUMBER_CHARS",
+    "MAX_OBSERVATIONS",
+    "MAX_STATES",
     "ProblemFileError",
     "dump",
     "dumps",
@@ -65,21 +104,20 @@ MAX_CELLS = 10_000
 MAX_FILE_BYTES = 16 * 2**20
 #: Numbers written with more characters than this are refused before conversion.
 MAX_NUMBER_CHARS = 1000
+#: A cell of the general form has at most this many values.
+MAX_STATES = 256
+#: A sensor of the general form has at most this many readings.
+MAX_OBSERVATIONS = 256
 #: Quoted values are cut to this many characters in messages.
 SHOWN_CHARS = 40
 
-_KEYS = {
-    "domain",
-    "grid",
-    "graph",
-    "x0",
-    "prior",
-    "sensed",
-    "unsensed",
-    "q_minus",
-    "q_plus",
-    "gamma",
-    "notes",
+_COMMON = {"domain", "grid", "graph", "x0", "prior", "sensed", "unsensed", "gamma", "notes"}
+#: The keys of each form, and those the form must have.
+_BINARY = _COMMON | {"q_minus", "q_plus"}
+_GENERAL = _COMMON | {"states", "sensor"}
+_REQUIRED = {
+    "binary": ("x0", "prior", "sensed", "unsensed", "q_minus", "q_plus", "gamma"),
+    "general": ("x0", "states", "prior", "sensed", "unsensed", "sensor", "gamma"),
 }
 
 
@@ -244,15 +282,27 @@ def _graph(data: Mapping) -> tuple[tuple[tuple[int, ...], ...], tuple[int, int] 
 
 
 def parse(data: object) -> Monitoring:
-    """Validate a decoded JSON object and build the exact Monitoring instance."""
+    """Validate a decoded JSON object and build the exact Monitoring instance.
+
+    A file with ``"states"`` is read in the general form, any other in the binary
+    form (module docstring).
+    """
     if not isinstance(data, dict):
         raise ProblemFileError("file", f"expected a JSON object, got {_kind(data)}")
-    unknown = set(data) - _KEYS
+    form = "general" if "states" in data else "binary"
+    unknown = set(data) - (_GENERAL if form == "general" else _BINARY)
     if unknown:
-        raise ProblemFileError(_key(sorted(unknown)[0]), "unknown key")
+        key = sorted(unknown)[0]
+        if key == "sensor":
+            raise ProblemFileError("sensor", 'is read in the general form only (give "states")')
+        if key in ("q_minus", "q_plus"):
+            raise ProblemFileError(
+                key, 'belongs to the binary form; with "states" give sensor.likelihood'
+            )
+        raise ProblemFileError(_key(key), "unknown key")
     if data.get("domain") != "monitoring":
         raise ProblemFileError("domain", f'expected "monitoring", got {shown(data.get("domain"))}')
-    for key in ("x0", "prior", "sensed", "unsensed", "q_minus", "q_plus", "gamma"):
+    for key in _REQUIRED[form]:
         if key not in data:
             raise ProblemFileError(key, "is missing")
     if "notes" in data and not isinstance(data["notes"], dict):
@@ -263,21 +313,20 @@ def parse(data: object) -> Monitoring:
     if not 0 <= x0 < m:
         raise ProblemFileError("x0", f"cell {shown(x0)} is not in 0..{m - 1}")
     unsensed = data["unsensed"]
-    if isinstance(unsensed, str):
-        if unsensed not in ("stationary", "same"):
-            raise ProblemFileError(
-                "unsensed", f'expected "stationary", "same" or chains, got {shown(unsensed)}'
-            )
-        rest: str | tuple = unsensed
-    else:
-        rest = _chains(unsensed, m, "unsensed")
+    if isinstance(unsensed, str) and unsensed not in ("stationary", "same"):
+        kind = "chains" if form == "binary" else '{"transition": ...}'
+        raise ProblemFileError(
+            "unsensed", f'expected "stationary", "same" or {kind}, got {shown(unsensed)}'
+        )
     try:
+        if form == "general":
+            return _general(data, neighbors, grid, x0)
         return Monitoring(
             neighbors=neighbors,
             x0=x0,
             prior=_probabilities(data["prior"], m, "prior"),
             sensed=_chains(data["sensed"], m, "sensed"),
-            unsensed=rest,
+            unsensed=unsensed if isinstance(unsensed, str) else _chains(unsensed, m, "unsensed"),
             q_minus=_probability(data["q_minus"], "q_minus"),
             q_plus=_probability(data["q_plus"], "q_plus"),
             gamma=_probability(data["gamma"], "gamma"),
@@ -287,6 +336,158 @@ def parse(data: object) -> Monitoring:
         raise
     except ProblemError as error:
         raise ProblemFileError(error.field, str(error).split(": ", 1)[1]) from None
+
+
+# -- the general form ----------------------------------------------------------------
+
+
+def _general(data: Mapping, neighbors: tuple, grid: tuple[int, int] | None, x0: int) -> Monitoring:
+    """The general form (module docstring): states, prior, chains, sensor, in that order."""
+    m = len(neighbors)
+    states = _states(data["states"], m)
+    prior = _per_cell(data["prior"], states, 1, "prior")
+    dists = tuple(
+        _row(v, states[i], field, f"n = {states[i]} in cell {i}")
+        for i, (field, v) in enumerate(prior)
+    )
+    sensed = _transitions(data["sensed"], states, "sensed")
+    unsensed = data["unsensed"]
+    rest = unsensed if isinstance(unsensed, str) else _transitions(unsensed, states, "unsensed")
+    sensor = _object(data["sensor"], "sensor", "likelihood")
+    likelihood = _likelihoods(sensor, states)
+    return Monitoring(
+        neighbors=neighbors,
+        x0=x0,
+        prior=dists,
+        sensed=sensed,
+        unsensed=rest,
+        q_minus=None,
+        q_plus=None,
+        gamma=_probability(data["gamma"], "gamma"),
+        grid=grid,
+        likelihood=likelihood,
+    )
+
+
+def _states(value: object, m: int) -> tuple[int, ...]:
+    """n_i per cell: one integer for every cell, or a list of m."""
+    if isinstance(value, list):
+        if len(value) != m:
+            raise ProblemFileError(
+                "states", f"has {len(value)} entries, expected {m} (one per cell)"
+            )
+        named = [(f"states[{i}]", v) for i, v in enumerate(value)]
+    else:
+        named = [("states", value)] * m
+    out = []
+    for field, v in named:
+        n = _integer(v, field)
+        if n < 2:
+            raise ProblemFileError(field, f"n = {shown(n)}; a cell has at least 2 states")
+        if n > MAX_STATES:
+            raise ProblemFileError(
+                field,
+                f"n = {shown(n)}; at most {MAX_STATES} states per cell are accepted "
+                "(MAX_STATES in reference/problem_file.py)",
+            )
+        out.append(n)
+    return tuple(out)
+
+
+def _nested(value: object, depth: int) -> bool:
+    """Whether ``value`` starts with ``depth`` nested lists (a list of lists of ...)."""
+    for _ in range(depth):
+        if not isinstance(value, list) or not value:
+            return False
+        value = value[0]
+    return True
+
+
+def _per_cell(value: object, states: tuple[int, ...], depth: int, field: str) -> list:
+    """[(field name, item)] per cell: ``value`` is one item (``depth`` nested lists) for
+    every cell, or a list with one item per cell."""
+    m = len(states)
+    if not isinstance(value, list):
+        raise ProblemFileError(field, f"expected a list, got {_kind(value)}")
+    if _nested(value, depth + 1):
+        if len(value) != m:
+            raise ProblemFileError(field, f"has {len(value)} entries, expected {m} (one per cell)")
+        return [(f"{field}[{i}]", v) for i, v in enumerate(value)]
+    if len(set(states)) > 1:
+        raise ProblemFileError(
+            field, "the cells have different numbers of states: give one entry per cell"
+        )
+    return [(field, value)] * m
+
+
+def _row(value: object, width: int, field: str, what: str) -> tuple[Fraction, ...]:
+    """A distribution over ``width`` points, summing to one exactly."""
+    if not isinstance(value, list):
+        raise ProblemFileError(
+            field, f"expected a list of {width} probabilities, got {_kind(value)}"
+        )
+    if len(value) != width:
+        raise ProblemFileError(field, f"has {len(value)} entries, expected {width} ({what})")
+    row = tuple(_probability(v, f"{field}[{j}]") for j, v in enumerate(value))
+    total = sum(row, Fraction(0))
+    if total != 1:
+        raise ProblemFileError(field, f"sums to {shown(total)}, not 1")
+    return row
+
+
+def _matrix(value: object, rows: int, width: int, field: str, what: str, columns: str):
+    """A row-stochastic ``rows`` x ``width`` matrix."""
+    if not isinstance(value, list):
+        raise ProblemFileError(field, f"expected a matrix (a list of rows), got {_kind(value)}")
+    if len(value) != rows:
+        raise ProblemFileError(field, f"has {len(value)} rows, expected {rows} ({what})")
+    return tuple(_row(r, width, f"{field}[{y}]", columns) for y, r in enumerate(value))
+
+
+def _object(value: object, field: str, key: str) -> object:
+    """The one entry ``key`` of the object ``{key: ...}`` at ``field``."""
+    if not isinstance(value, dict):
+        raise ProblemFileError(field, f'expected {{"{key}": ...}}, got {_kind(value)}')
+    extra = set(value) - {key}
+    if extra:
+        raise ProblemFileError(
+            f"{field}.{_key(sorted(extra)[0])}", f'unknown key (expected "{key}")'
+        )
+    if key not in value:
+        raise ProblemFileError(f"{field}.{key}", "is missing")
+    return value[key]
+
+
+def _transitions(value: object, states: tuple[int, ...], field: str) -> tuple:
+    """One n_i x n_i chain per cell from ``{"transition": ...}``."""
+    kernels = _per_cell(_object(value, field, "transition"), states, 2, f"{field}.transition")
+    return tuple(
+        _matrix(k, states[i], states[i], name, f"n = {states[i]} in cell {i}", "n_i columns")
+        for i, (name, k) in enumerate(kernels)
+    )
+
+
+def _likelihoods(value: object, states: tuple[int, ...]) -> tuple:
+    """One n_i x |Z| likelihood per cell, |Z| the same for every cell."""
+    field = "sensor.likelihood"
+    kernels = _per_cell(value, states, 2, field)
+    name, first = kernels[0]
+    if not _nested(first, 2):
+        raise ProblemFileError(name, f"expected a matrix (a list of rows), got {_kind(first)}")
+    z = len(first[0])
+    if z < 2:
+        raise ProblemFileError(f"{name}[0]", f"|Z| = {z}; a sensor has at least 2 readings")
+    if z > MAX_OBSERVATIONS:
+        raise ProblemFileError(
+            f"{name}[0]",
+            f"|Z| = {z}; at most {MAX_OBSERVATIONS} readings are accepted "
+            "(MAX_OBSERVATIONS in reference/problem_file.py)",
+        )
+    columns = f"|Z| = {z}, the width of the first row; |Z| is the same for every cell"
+    return tuple(
+        _matrix(k, states[i], z, name, f"n = {states[i]} in cell {i}", columns)
+        for i, (name, k) in enumerate(kernels)
+    )
 
 
 def loads(text: str) -> Monitoring:
@@ -368,7 +569,8 @@ def _exact_text(q: Fraction) -> str:
 
 
 def to_data(problem: Monitoring, notes: Mapping | None = None) -> dict:
-    """The JSON object of a problem (numbers as exact strings)."""
+    """The JSON object of a problem (numbers as exact strings): the binary form for a
+    binary problem, the general form otherwise (module docstring)."""
     data: dict = {"domain": "monitoring"}
     if problem.grid is not None:
         data["grid"] = list(problem.grid)
@@ -376,21 +578,39 @@ def to_data(problem: Monitoring, notes: Mapping | None = None) -> dict:
         edges = [[i, j] for i, nbrs in enumerate(problem.neighbors) for j in nbrs if i < j]
         data["graph"] = {"nodes": problem.cells, "edges": edges}
     data["x0"] = problem.x0
-    data["prior"] = [_exact_text(p) for p in problem.prior]
-    chains = lambda cs: {  # noqa: E731
-        "p01": [_exact_text(c[0]) for c in cs],
-        "p11": [_exact_text(c[1]) for c in cs],
-    }
-    data["sensed"] = chains(problem.sensed)
-    data["unsensed"] = (
-        problem.unsensed if isinstance(problem.unsensed, str) else chains(problem.unsensed)
-    )
-    data["q_minus"] = _exact_text(problem.q_minus)
-    data["q_plus"] = _exact_text(problem.q_plus)
+    if problem.is_binary:
+        data["prior"] = [_exact_text(p) for p in problem.prior]
+        chains = lambda cs: {  # noqa: E731
+            "p01": [_exact_text(c[0]) for c in cs],
+            "p11": [_exact_text(c[1]) for c in cs],
+        }
+        data["sensed"] = chains(problem.sensed)
+        data["unsensed"] = (
+            problem.unsensed if isinstance(problem.unsensed, str) else chains(problem.unsensed)
+        )
+        data["q_minus"] = _exact_text(problem.q_minus)
+        data["q_plus"] = _exact_text(problem.q_plus)
+    else:
+        states = problem.states
+        data["states"] = states[0] if len(set(states)) == 1 else list(states)
+        data["prior"] = [[_exact_text(v) for v in p] for p in problem.prior]
+        data["sensed"] = {"transition": _matrices_data(problem.sensed)}
+        data["unsensed"] = (
+            problem.unsensed
+            if isinstance(problem.unsensed, str)
+            else {"transition": _matrices_data(problem.unsensed)}
+        )
+        data["sensor"] = {"likelihood": _matrices_data(problem.likelihood)}
     data["gamma"] = _exact_text(problem.gamma)
     if notes:
         data["notes"] = dict(notes)
     return data
+
+
+def _matrices_data(matrices: tuple) -> list:
+    """One matrix for every cell when all are equal, else one per cell (exact strings)."""
+    text = [[[_exact_text(v) for v in row] for row in k] for k in matrices]
+    return text[0] if all(k == matrices[0] for k in matrices) else text
 
 
 def dumps(problem: Monitoring, notes: Mapping | None = None) -> str:

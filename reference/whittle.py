@@ -119,7 +119,7 @@ from functools import cached_property
 import mpmath
 
 from mabsense.reference.belief import Belief, initial_belief
-from mabsense.reference.domains import Monitoring, chain_kernel
+from mabsense.reference.domains import Monitoring
 from mabsense.reference.exact import ZERO, ExactValueError, InfoNumber, compare, ln
 from mabsense.reference.information import entropy
 from mabsense.reference.model import MOMDP, read_row
@@ -301,29 +301,45 @@ class Arm:
 
 
 def arms_from_monitoring(
-    spec: Monitoring, belief_marginals: Sequence[Fraction] | None = None
+    spec: Monitoring, belief_marginals: Sequence[object] | None = None
 ) -> tuple[Arm, ...]:
     """The cells of a monitoring instance as arms (Section V): Y_i, w_i, r_i of eq. (11).
 
-    The sensor is that of eq. (12).
+    The sensor is the cell's likelihood (eq. 12 for binary cells); any n_i and |Z|.
 
-    ``belief_marginals`` gives P(Y_i = 1) per cell (default ``spec.prior``);
-    the cells are independent, so these marginals are the whole belief.
+    ``belief_marginals`` gives the belief per cell (default ``spec.prior``): a
+    distribution over the cell's values, or P(Y_i = 1) for a binary cell; the cells
+    are independent, so these marginals are the whole belief.
     """
-    marginals = spec.prior if belief_marginals is None else tuple(belief_marginals)
+    cells = [spec.cell(i) for i in range(spec.cells)]
+    if belief_marginals is None:
+        marginals: Sequence[object] = [c.prior for c in cells]
+    else:
+        marginals = tuple(belief_marginals)
     if len(marginals) != spec.cells:
         raise ValueError(f"belief_marginals: expected {spec.cells} entries, got {len(marginals)}")
-    obs = (spec.observation_row(0), spec.observation_row(1))
     return tuple(
         Arm(
             name=i,
-            belief=(1 - _probability(p, f"belief_marginals[{i}]"), Fraction(p)),
-            sense=chain_kernel(spec.sensed[i]),
-            rest=chain_kernel(spec.rest_chain(i)),
-            observation=obs,
+            belief=_marginal_of(p, c.size, f"belief_marginals[{i}]"),
+            sense=c.sensed,
+            rest=c.rest,
+            observation=c.likelihood,
         )
-        for i, p in enumerate(marginals)
+        for i, (p, c) in enumerate(zip(marginals, cells, strict=True))
     )
+
+
+def _marginal_of(value: object, n: int, name: str) -> tuple[Fraction, ...]:
+    """A cell's marginal: a distribution of n exact probabilities, or P(Y = 1) when n = 2."""
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        if len(value) != n:
+            raise ValueError(f"{name}: expected {n} probabilities, got {len(value)}")
+        return tuple(_probability(q, f"{name}[{j}]") for j, q in enumerate(value))
+    if n != 2:
+        raise ValueError(f"{name}: expected a distribution over the cell's {n} values")
+    p = _probability(value, name)
+    return (1 - p, p)
 
 
 def _probability(value: object, name: str) -> Fraction:

@@ -192,7 +192,13 @@ class FactoredProblem:
     # -- constructors --------------------------------------------------------
     @classmethod
     def from_monitoring(cls, spec: Monitoring) -> FactoredProblem:
-        """The factored arrays of an exact Monitoring instance (Fractions rounded once)."""
+        """The factored arrays of an exact Monitoring instance (Fractions rounded once).
+
+        Binary cells with one sensor of eq. (12) only: any other problem raises a
+        ``ProblemError`` (a ValueError) naming the field, e.g. "states: the fast planners
+        take binary cells ... (n = 3 in cell 0); use mabsense exact / certify".
+        """
+        spec.require_binary("the fast planners", "use mabsense exact / certify")
         m = spec.cells
         rows = [spec.actions(x) for x in range(m)]
         width = max(len(r) for r in rows)
