@@ -120,8 +120,11 @@ def test_an_exact_tie_is_decided_by_the_exact_mode() -> None:
 
 
 def test_without_an_exact_mode_a_tie_is_undecided() -> None:
+    """Nothing decides: the candidates are undecided, with the reason, and the optimal set
+    lists them (it holds every optimal action; issue 23 item 5: never empty)."""
     cert = certify(_symmetric(), 2, exact=_unavailable)
-    assert not cert.complete and cert.optimal_actions == ()
+    assert not cert.complete and cert.optimal_actions == cert.undecided
+    assert cert.undecided_reason == "switched off by the test"
     assert set(cert.undecided) >= set(exact_root(_symmetric(), 2).optimal_actions)
 
 

@@ -9,6 +9,9 @@ so the ball of Q*(b0, a) contains the exact value, and its radius shrinks like
 where two float enclosures overlap (module ``certificate``).
 
 Inputs are the exact Fractions of the problem (arb(n) / d), so no float enters.
+:class:`CellsBallSearch` is the same search for n-state cells and a |Z|-ary sensor (a
+distribution per cell; the recursion and its memo are shared, only the per-cell steps
+differ); :func:`ball_q_values` picks the search that fits the problem.
 Repeated factored beliefs are memoised: the belief at depth d in cell x is a function
 of the sensing history of each touched cell (the depths and observations of its
 sensings), so (x, d, those histories) keys a value exactly.  In Case 1 (r = identity)
@@ -21,11 +24,11 @@ from __future__ import annotations
 from collections.abc import Iterable
 from fractions import Fraction
 
-from mabsense.reference.certify.model import rest_powers
+from mabsense.reference.certify.model import rest_powers, sense_powers
 from mabsense.reference.domains import Monitoring, chain_kernel
 from mabsense.reference.value_iteration import check_horizon
 
-__all__ = ["BallSearch", "ball_q_values"]
+__all__ = ["BallSearch", "CellsBallSearch", "ball_q_values", "ball_search"]
 
 
 class BallSearch:
@@ -220,10 +223,91 @@ class BallSearch:
             self._ctx.prec = old
 
 
+class CellsBallSearch(BallSearch):
+    """:class:`BallSearch` for n-state cells and a |Z|-ary sensor (any ``Monitoring``).
+
+    A cell's marginal is a list of balls; sensing a marginal q set k steps ago gives the
+    predictive s = q (r^k w) (the exact product ``model.sense_powers``), then
+    eta_z = sum_j s_j p(z | j), R = sum_z -eta_z ln eta_z - sum_j s_j H(Z' | j) (eq. 2)
+    and the posterior s_j p(z | j) / eta_z (eq. 1), all in arb.
+    """
+
+    def __init__(self, spec: Monitoring, horizon: int, precision: int) -> None:
+        from flint import arb, ctx
+
+        self.spec = spec
+        self.horizon = check_horizon(horizon)
+        self.precision = precision
+        self._ctx = ctx
+        self._arb = arb
+        old = ctx.prec
+        ctx.prec = precision
+        try:
+            ball = lambda q: arb(Fraction(q).numerator) / Fraction(q).denominator  # noqa: E731
+            cells = [spec.cell(i) for i in range(spec.cells)]
+            self.prior = [[ball(v) for v in c.prior] for c in cells]
+            self.powers = [
+                [
+                    [[ball(v) for v in row] for row in k]
+                    for k in sense_powers(c.rest, c.sensed, horizon)
+                ]
+                for c in cells
+            ]
+            self.like = [[[ball(v) for v in row] for row in c.likelihood] for c in cells]
+            self.noise = [[self._row_entropy(row) for row in like] for like in self.like]
+            self.gamma = ball(spec.gamma)
+        finally:
+            ctx.prec = old
+        self.stationary = all(
+            all(row[j] == (y == j) for y, row in enumerate(c.rest) for j in range(len(row)))
+            for c in cells
+        )
+        self._memo = {}
+        self.nodes = 0
+
+    def _row_entropy(self, row: list) -> object:
+        total = self._arb(0)
+        for v in row:
+            if not v.is_zero():
+                total -= v * v.log()
+        return total
+
+    def _marginal(self, c: int, p: object, age: int) -> object:
+        return (p, age)  # the rest is folded into the sensing (r^age w)
+
+    def _sense(self, c: int, q: object) -> tuple[object, object, list]:
+        """(s, R, [(z, eta_z, posterior_z)]) of sensing cell c whose marginal, set
+        ``age`` steps ago, is ``p`` (q = (p, age))."""
+        p, age = q
+        k = self.powers[c][age]
+        zero = self._arb(0)
+        n = len(p)
+        s = [sum((p[y] * k[y][j] for y in range(n)), zero) for j in range(n)]
+        like = self.like[c]
+        branches = []
+        entropy = zero
+        for z in range(len(like[0])):
+            joint = [s[j] * like[j][z] for j in range(n)]
+            eta = sum(joint, zero)
+            if eta.is_zero():
+                continue
+            entropy -= self._xlogx(eta)
+            branches.append((z, eta, [v / eta for v in joint]))
+        noise = sum((s[j] * self.noise[c][j] for j in range(n)), zero)
+        return s, entropy - noise, branches
+
+
+def ball_search(spec: Monitoring, horizon: int, precision: int) -> BallSearch:
+    """The arb search that fits ``spec``: :class:`BallSearch` for binary cells, else
+    :class:`CellsBallSearch`."""
+    kind = BallSearch if spec.is_binary else CellsBallSearch
+    return kind(spec, horizon, precision)
+
+
 def ball_q_values(
     spec: Monitoring, horizon: int, precision: int, actions: Iterable[int] | None = None
 ) -> dict[int, object]:
     """{a: arb ball of Q*_T(b0, a)} for the given root actions (default A(x0))."""
-    search = BallSearch(spec, horizon, precision)
+    search = ball_search(spec, horizon, precision)
     chosen = spec.actions(spec.x0) if actions is None else tuple(actions)
     return {a: search.q_value(a) for a in chosen}

@@ -13,9 +13,12 @@ How a certificate is made (:func:`certify`):
    (certified separations only, in arb's exact endpoint comparisons).  Candidates
    that no precision separates go to the exact mode (module ``exact_mode``), which
    decides them: ``ties_resolved_exactly`` lists them, and the exact optimal set may
-   hold several actions (an exact tie, reported as a tie).  When no exact mode can
-   solve the instance they are reported ``undecided`` and the certificate is not
-   ``complete``; nothing is guessed.
+   hold several actions (an exact tie, reported as a tie).  The exact mode is the exact
+   factored mode (module ``exact_mode``; a 6 x 6 grid at T = 4 is within it).  When it
+   cannot solve the instance the candidates are reported ``undecided``, with the
+   reason (``undecided_reason``), the certificate is not ``complete``, and
+   ``optimal_actions`` lists the candidates: a set certified to hold every optimal
+   action, never empty, not certified to be all optimal.  Nothing is guessed.
 3. Bounds (optional).  The enclosure of each RTBSS root bound U(b0) (module
    ``bounds``) against V*'s, in this order: ``below`` (upper end of U below the lower
    end of V*: a certified violation) or ``above`` (certified U > V*) by the enclosures;
@@ -60,6 +63,7 @@ __all__ = [
     "Certificate",
     "Enclosure",
     "certify",
+    "check_bounds_apply",
     "warm_up",
 ]
 
@@ -147,14 +151,18 @@ class Certificate:
         x0: the start cell.
         v_star: enclosure of V*_T(b0).
         q_values: {a: enclosure of Q*_T(b0, a)} for a in A(x0).
-        optimal_actions: the certified optimal set (several actions: an exact tie).
+        optimal_actions: the certified optimal set (several actions: an exact tie);
+            when ``complete`` is False, the candidates (every optimal action is among
+            them); never empty.
         ties_resolved_exactly: the candidates the exact mode decided (enclosures
             could not separate them at any precision tried).
         undecided: candidates no enclosure and no exact mode could decide (then
-            ``optimal_actions`` is empty and ``complete`` False).
+            ``complete`` is False).
         method: ``interval`` (float kernels) or ``arb-<bits>`` (the last precision used).
         bounds: {name: BoundVerdict} of the root bounds asked for.
         seconds: wall time.
+        undecided_reason: why the exact mode could not decide ``undecided`` ("" when
+            complete).
     """
 
     horizon: int
@@ -167,6 +175,7 @@ class Certificate:
     method: str = "interval"
     bounds: dict[str, BoundVerdict] = field(default_factory=dict)
     seconds: float = 0.0
+    undecided_reason: str = ""
 
     @property
     def complete(self) -> bool:
@@ -188,6 +197,7 @@ class Certificate:
             "optimal_actions": list(self.optimal_actions),
             "ties_resolved_exactly": list(self.ties_resolved_exactly),
             "undecided": list(self.undecided),
+            "undecided_reason": self.undecided_reason,
             "complete": self.complete,
             "method": self.method,
             "seconds": self.seconds,
@@ -210,6 +220,7 @@ class Certificate:
             method=data["method"],
             bounds={n: BoundVerdict.from_json(n, b) for n, b in data.get("bounds", {}).items()},
             seconds=float(data["seconds"]),
+            undecided_reason=str(data.get("undecided_reason", "")),
         )
 
 
@@ -237,7 +248,12 @@ def _ball_refine(
 
 
 def _interval_root(spec: Monitoring, horizon: int, model: IntervalModel | None):
-    from mabsense.reference.certify.kernels import exhaustive_root
+    """The float enclosures of V* and the root Q* (module ``kernels`` for binary cells,
+    ``cells`` for n-state cells or a |Z|-ary sensor)."""
+    if spec.is_binary:
+        from mabsense.reference.certify.kernels import exhaustive_root
+    else:
+        from mabsense.reference.certify.cells import exhaustive_root
 
     if model is None or model.spec is not spec:
         model = interval_model(spec, horizon)
@@ -298,6 +314,16 @@ def _bound_verdict(
     return verdict("below" if c < 0 else "above" if c > 0 else "equal", "exact")
 
 
+def check_bounds_apply(spec: Monitoring) -> None:
+    """Refuse (a ``ProblemError`` naming the field) the root bounds of a problem that is
+    not binary: their interval kernels (modules ``kernels``, ``arms``, ``bounds``) take
+    one number per cell; V* and Q* are certified for any cells (module ``cells``)."""
+    spec.require_binary(
+        "the certified RTBSS root bounds (--bounds)",
+        "certify V* and Q* without --bounds, or use mabsense exact --lagrangian",
+    )
+
+
 def certify(
     spec: Monitoring,
     horizon: int,
@@ -322,6 +348,8 @@ def certify(
     for name in bounds:
         if name not in BOUND_NAMES:
             raise ValueError(f"bound: expected one of {list(BOUND_NAMES)}, got {name!r}")
+    if bounds:
+        check_bounds_apply(spec)
     model, v_star, q = _interval_root(spec, horizon, model)
     method = "interval"
     if max(v_star.width, *(e.width for e in q.values())) > max_width:
@@ -337,13 +365,15 @@ def certify(
         v_star = Enclosure(max(e.lo for e in q.values()), max(e.hi for e in q.values()))
         method = f"arb-{precision}"
     exact_cache: list = []
+    reasons: list[str] = []
 
     def exact_value() -> InfoNumber | None:
         if not exact_cache:
             try:
                 found = exact(spec, horizon)
-            except ExactModeUnavailable:
+            except ExactModeUnavailable as error:
                 found = None
+                reasons.append(str(error))
             if found is not None:
                 for a, value in found.q_values.items():
                     if not q[a].contains(value):
@@ -354,7 +384,7 @@ def certify(
     optimal, resolved, undecided = candidates, (), ()
     if len(candidates) > 1:
         if exact_value() is None:
-            optimal, undecided = (), candidates
+            undecided = candidates
         else:
             optimal, resolved = exact_cache[0].optimal_actions, candidates
             if not set(optimal) <= set(candidates):
@@ -376,14 +406,16 @@ def certify(
         method=method,
         bounds=verdicts,
         seconds=time.perf_counter() - start,
+        undecided_reason=reasons[0] if undecided else "",
     )
 
 
-def warm_up() -> float:
+def warm_up(general: bool = False) -> float:
     """Compile (or load from numba's cache) the certification kernels; returns seconds.
 
     Certifies a two-cell Case 2 problem at T = 3 with every bound, so a later
-    certification times the certification alone.
+    certification times the certification alone; with ``general``, also a two-cell
+    problem with three-state cells and a three-level sensor (module ``cells``).
     """
     from mabsense.reference.domains import grid_graph
 
@@ -397,4 +429,17 @@ def warm_up() -> float:
         grid=(2, 1),
     )
     certify(tiny, 3, BOUND_NAMES)
+    if general:
+        third, tenth, most = Fraction(1, 3), Fraction(1, 10), Fraction(4, 5)
+        like = [[most, tenth, tenth], [tenth, most, tenth], [tenth, tenth, most]]
+        cells = Monitoring.general(
+            grid_graph(2, 1),
+            x0=0,
+            prior=[[Fraction(1, 2), Fraction(1, 4), Fraction(1, 4)], [third, third, third]],
+            sensed=[[most, tenth, tenth], [0, 1 - tenth, tenth], [0, 0, 1]],
+            likelihood=like,
+            unsensed="same",
+            grid=(2, 1),
+        )
+        certify(cells, 3)
     return time.perf_counter() - start

@@ -10,9 +10,13 @@
 
 ``--json`` prints one object: ``V_star`` and every ``q_values[cell]`` as
 ``{"lo": float, "hi": float}`` (each float printed exactly, so lo <= value <= hi holds
-for the printed numbers), ``optimal_actions``, ``ties_resolved_exactly``,
-``undecided``, ``complete``, ``method``, ``seconds`` (the certification, numba warm-up
-excluded) and ``warmup_seconds``.
+for the printed numbers), ``optimal_actions`` (never empty: when ``complete`` is false,
+the candidates, among which every optimal action lies), ``ties_resolved_exactly``,
+``undecided`` and ``undecided_reason``, ``complete``, ``method``, ``seconds`` (the
+certification, numba warm-up excluded) and ``warmup_seconds``.
+
+Problems with n-state cells or a |Z|-ary sensor are certified too (V*, every Q*, the
+optimal set; module ``cells``); ``--bounds`` refuses them (one line, exit 2).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ DEFAULT_MAX_NODES = 20_000_000
 
 
 def _certify_file(args: argparse.Namespace) -> int:
-    from mabsense.reference.certify.certificate import certify, warm_up
+    from mabsense.reference.certify.certificate import certify, check_bounds_apply, warm_up
     from mabsense.reference.certify.exact_mode import BOUND_NAMES
     from mabsense.reference.certify.model import MAX_CELLS
     from mabsense.reference.limits import belief_tree_size
@@ -41,13 +45,15 @@ def _certify_file(args: argparse.Namespace) -> int:
     spec = load(args.problem)
     if spec.cells > MAX_CELLS:
         raise UsageError(f"grid: {spec.cells} cells; certification handles at most {MAX_CELLS}")
-    size = belief_tree_size(spec.x0, spec.actions, 2, args.horizon)
+    size = belief_tree_size(spec.x0, spec.actions, spec.observations, args.horizon)
     if size > args.max_nodes:
         raise UsageError(
             f"instance too large: about {size:.3g} belief nodes at horizon {args.horizon} "
             f"(limit {args.max_nodes:.3g}; raise it with --max-nodes)"
         )
-    warmup = warm_up()
+    if args.bounds:
+        check_bounds_apply(spec)
+    warmup = warm_up(general=not spec.is_binary)
     cert = certify(spec, args.horizon, BOUND_NAMES if args.bounds else ())
     if args.json:
         out = cert.to_json()
@@ -75,8 +81,8 @@ def _certify_file(args: argparse.Namespace) -> int:
     print()
     if cert.undecided:
         print(
-            f"NOT CERTIFIED: actions {list(cert.undecided)} cannot be separated and no exact "
-            "mode can solve this instance"
+            f"NOT CERTIFIED: actions {list(cert.undecided)} cannot be separated and the exact "
+            f"mode cannot decide them ({cert.undecided_reason}); the optimal set is among them"
         )
     else:
         kind = "exact tie" if len(cert.optimal_actions) > 1 else "certified optimal action"
