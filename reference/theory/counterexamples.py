@@ -18,6 +18,15 @@ A counterexample is stored as a monitoring problem file (module
 ``problem_file``) whose ``notes`` record the horizon, every violated claim
 with its exact gap, and the six exact values; proofs_check/test_greedy_claim.py
 re-verifies every stored file exactly.
+
+The claims fail on n-state cells with a |Z|-ary sensor too (issue 18):
+:func:`search_cells` draws that class in Case 1, and
+
+    python -m mabsense.reference.theory.counterexamples --seed 2015 \
+        --out proofs_check/counterexamples/cells
+
+stores the first counterexample found for each number of cells and horizon
+(three-state cells, a three-level sensor); proofs_check/test_cells.py re-verifies them.
 """
 
 from __future__ import annotations
@@ -33,13 +42,18 @@ from mabsense.reference.domains import Monitoring
 from mabsense.reference.exact import InfoNumber, sign
 from mabsense.reference.problem_file import dumps, load_with_notes
 from mabsense.reference.relaxations import Bounds, bounds
-from mabsense.reference.theory.random_problems import NumpySource, random_monitoring
+from mabsense.reference.theory.random_problems import (
+    NumpySource,
+    random_cells,
+    random_monitoring,
+)
 
 __all__ = [
     "CLAIMS",
     "Counterexample",
     "gaps",
     "search",
+    "search_cells",
     "store",
     "verify",
 ]
@@ -124,6 +138,48 @@ def search(
             yield problem, horizon, values, violated
 
 
+def search_cells(
+    rng: np.random.Generator,
+    instances: int,
+    horizons: tuple[int, ...] = (2, 3),
+    *,
+    cells: tuple[int, int] = (2, 3),
+    states: tuple[int, int] = (3, 3),
+    observations: tuple[int, int] = (3, 3),
+) -> Iterator[tuple[Monitoring, int, Bounds, dict[str, InfoNumber]]]:
+    """:func:`search` over Case 1 problems with n-state cells and a |Z|-ary sensor
+    (``random_problems.random_cells``; Properties 1-3 hold)."""
+    source = NumpySource(rng)
+    for _ in range(instances):
+        problem = random_cells(
+            source, cells=cells, states=states, observations=observations, unsensed="stationary"
+        )
+        for horizon in horizons:
+            values, violated = check_instance(problem, horizon)
+            yield problem, horizon, values, violated
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Store counterexamples on n-state cells (:func:`search_cells`, module docstring);
+    prints the paths."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m mabsense.reference.theory.counterexamples")
+    parser.add_argument("--seed", type=int, default=2015)
+    parser.add_argument("--instances", type=int, default=200)
+    parser.add_argument("--out", default="proofs_check/counterexamples/cells")
+    args = parser.parse_args(argv)
+    first: dict[tuple[int, int], Counterexample] = {}
+    for problem, horizon, values, violated in search_cells(
+        np.random.default_rng(args.seed), args.instances
+    ):
+        if violated and (problem.cells, horizon) not in first:
+            first[(problem.cells, horizon)] = Counterexample(problem, horizon, values, violated)
+    for key in sorted(first):
+        print(store(first[key], args.out))
+    return 0
+
+
 def file_name(example: Counterexample) -> str:
     """A stable name: cells, horizon and a digest of the problem file."""
     digest = hashlib.sha256(dumps(example.problem).encode()).hexdigest()[:10]
@@ -158,3 +214,7 @@ def verify(path: str | Path) -> Counterexample:
         if violated[claim] != InfoNumber.parse(entry["gap_exact"]):
             raise AssertionError(f"{path}: {claim} gap {violated[claim]} != {entry['gap_exact']}")
     return Counterexample(problem, horizon, values, violated)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -5,6 +5,11 @@ serves hypothesis (``mabsense/testing/strategies.py`` wraps ``data.draw`` in a
 :class:`HypothesisSource`, and shrinking works) and seeded searches from the
 command line (:class:`NumpySource` over an ``np.random.Generator``).
 
+:func:`random_monitoring` draws the paper's binary cells; :func:`random_cells`
+draws monitoring problems with n-state cells and a |Z|-ary sensor (issue 18: n_i and
+|Z| in given ranges, one sensor for every cell or one per cell, Case 1, Case 2 or own
+rest chains).
+
 :func:`random_momdp` builds a MOMDP whose inference variables are grouped in
 blocks Y_a, one per action, and can break each of the paper's conditions on
 purpose (``violate``):
@@ -39,6 +44,7 @@ __all__ = [
     "HypothesisSource",
     "NumpySource",
     "Source",
+    "random_cells",
     "random_momdp",
     "random_monitoring",
 ]
@@ -146,6 +152,55 @@ def random_monitoring(
         q_minus=fraction(source, Fraction(0), below_half) if noise is None else noise,
         q_plus=fraction(source, Fraction(0), below_half) if noise is None else noise,
         gamma=fraction(source, half, Fraction(1)) if gamma is None else gamma,
+        grid=grid,
+    )
+
+
+def random_cells(
+    source: Source,
+    *,
+    cells: tuple[int, int] = (1, 4),
+    states: tuple[int, int] = (2, 4),
+    observations: tuple[int, int] = (2, 4),
+    unsensed: str | None = None,
+    max_joint: int | None = None,
+) -> Monitoring:
+    """A random monitoring problem with n-state cells and a |Z|-ary sensor.
+
+    Args:
+        cells: the range of the number of cells M.
+        states: the range of each n_i (drawn per cell).
+        observations: the range of |Z| (one for every cell).
+        unsensed: "stationary" (Case 1), "same" (Case 2), "chains" (own r_i),
+            or None to let the source choose.
+        max_joint: when given, cells are drawn with fewer values until
+            prod_i n_i <= max_joint (for checks on the joint MOMDP).
+
+    Priors, chain rows and likelihood rows are distributions from small integer
+    weights (``distribution``); the sensor is one likelihood for every cell or one
+    per cell (the source chooses); gamma is drawn from [1/2, 1].  A draw whose cells
+    are all binary with one sensor is a binary problem (``Monitoring``'s binary form).
+    """
+    m = source.integer(*cells)
+    graph, grid = random_graph(source, m)
+    sizes = [source.integer(*states) for _ in range(m)]
+    if max_joint is not None:
+        while math.prod(sizes) > max_joint:
+            i = max(range(m), key=sizes.__getitem__)
+            sizes[i] -= 1
+    z = source.integer(*observations)
+    kind = unsensed or ("stationary", "same", "chains")[source.integer(0, 2)]
+    kernel = lambda n, width: [distribution(source, width) for _ in range(n)]  # noqa: E731
+    shared = source.integer(0, 1) and len(set(sizes)) == 1
+    likelihood = kernel(sizes[0], z) if shared else [kernel(n, z) for n in sizes]
+    return Monitoring.general(
+        graph,
+        x0=source.integer(0, m - 1),
+        prior=[distribution(source, n) for n in sizes],
+        sensed=[kernel(n, n) for n in sizes],
+        unsensed=[kernel(n, n) for n in sizes] if kind == "chains" else kind,
+        likelihood=likelihood,
+        gamma=fraction(source, Fraction(1, 2), Fraction(1)),
         grid=grid,
     )
 
