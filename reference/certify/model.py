@@ -35,6 +35,7 @@ __all__ = [
     "CellsModel",
     "IntervalModel",
     "KernelModel",
+    "cells_model",
     "interval_model",
     "rest_powers",
     "sense_powers",
@@ -218,7 +219,7 @@ def interval_model(spec: Monitoring, horizon: int) -> IntervalModel:
             f"grid: {m} cells; certification handles at most {MAX_CELLS} (M x M distances)"
         )
     if not spec.is_binary:
-        return IntervalModel(spec, horizon, _cells_model(spec, horizon))
+        return IntervalModel(spec, horizon, cells_model(spec, horizon))
     actions, n_actions = _actions(spec)
     prior = _pairs(list(spec.prior))
     sensed = np.array(
@@ -296,8 +297,10 @@ def _distances(spec: Monitoring, horizon: int) -> np.ndarray:
     return distance
 
 
-def _cells_model(spec: Monitoring, horizon: int) -> CellsModel:
-    """The :class:`CellsModel` of a problem with n-state cells or a |Z|-ary sensor."""
+def cells_model(spec: Monitoring, horizon: int) -> CellsModel:
+    """The :class:`CellsModel` of any problem (binary ones too: the kernels of module
+    ``cells`` then enclose the same numbers as those of ``kernels``);
+    :func:`interval_model` uses it for n-state cells or a |Z|-ary sensor."""
     m, z = spec.cells, spec.observations
     n = max(spec.states)
     actions, n_actions = _actions(spec)
