@@ -45,10 +45,12 @@ The *general form* (n-state cells, a |Z|-ary sensor) is a file with ``"states"``
 A binary file written in the general form means exactly what its p01/p11/q_minus/q_plus
 form means: p01 = transition[0][1], p11 = transition[1][1], and the likelihood
 [[1 - q_minus, q_minus], [q_plus, 1 - q_plus]]; both read to the same (equal)
-:class:`~mabsense.reference.domains.Monitoring` (tests/test_problem_file.py
+:class:`~mabsense.reference.domains.Monitoring` (tests/test_problem_file_general.py
 ``test_binary_file_in_general_form_is_the_same_problem``).  :func:`dumps` writes the
-binary form for a binary problem and the general form otherwise, so
-``loads(dumps(p)) == p``.  docs/guide/problem_files.md walks through both forms.
+binary form for a binary problem and the general form otherwise (``form="general"``
+writes the general form for any problem), so ``loads(dumps(p)) == p``;
+``python -m mabsense.reference.problem_file IN.json --form general`` rewrites a file.
+docs/guide/problem_files.md walks through both forms.
 
 Both forms: ``"graph": {"nodes": M, "edges": [[i, j], ...]}`` may replace ``grid``
 (cells 0..M-1; ``nodes`` may also be the list [0, ..., M-1]).  Every number may be a JSON
@@ -73,7 +75,7 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from fractions import Fraction
 from pathlib import Path
 
@@ -568,9 +570,18 @@ def _exact_text(q: Fraction) -> str:
     return str(q)
 
 
-def to_data(problem: Monitoring, notes: Mapping | None = None) -> dict:
-    """The JSON object of a problem (numbers as exact strings): the binary form for a
-    binary problem, the general form otherwise (module docstring)."""
+#: The forms :func:`to_data` writes: "auto" (the binary form for a binary problem, else
+#: the general one), "general" (any problem), "binary" (binary problems only).
+FORMS = ("auto", "general", "binary")
+
+
+def to_data(problem: Monitoring, notes: Mapping | None = None, form: str = "auto") -> dict:
+    """The JSON object of a problem (numbers as exact strings) in ``form`` (:data:`FORMS`;
+    module docstring)."""
+    if form not in FORMS:
+        raise ValueError(f"form: expected one of {FORMS}, got {form!r}")
+    if form == "binary":
+        problem.require_binary("the binary form", 'write form="general"')
     data: dict = {"domain": "monitoring"}
     if problem.grid is not None:
         data["grid"] = list(problem.grid)
@@ -578,7 +589,7 @@ def to_data(problem: Monitoring, notes: Mapping | None = None) -> dict:
         edges = [[i, j] for i, nbrs in enumerate(problem.neighbors) for j in nbrs if i < j]
         data["graph"] = {"nodes": problem.cells, "edges": edges}
     data["x0"] = problem.x0
-    if problem.is_binary:
+    if problem.is_binary and form != "general":
         data["prior"] = [_exact_text(p) for p in problem.prior]
         chains = lambda cs: {  # noqa: E731
             "p01": [_exact_text(c[0]) for c in cs],
@@ -591,33 +602,64 @@ def to_data(problem: Monitoring, notes: Mapping | None = None) -> dict:
         data["q_minus"] = _exact_text(problem.q_minus)
         data["q_plus"] = _exact_text(problem.q_plus)
     else:
+        cells = [problem.cell(i) for i in range(problem.cells)]
         states = problem.states
         data["states"] = states[0] if len(set(states)) == 1 else list(states)
-        data["prior"] = [[_exact_text(v) for v in p] for p in problem.prior]
-        data["sensed"] = {"transition": _matrices_data(problem.sensed)}
+        data["prior"] = [[_exact_text(v) for v in c.prior] for c in cells]
+        data["sensed"] = {"transition": _matrices_data([c.sensed for c in cells])}
         data["unsensed"] = (
             problem.unsensed
             if isinstance(problem.unsensed, str)
-            else {"transition": _matrices_data(problem.unsensed)}
+            else {"transition": _matrices_data([c.rest for c in cells])}
         )
-        data["sensor"] = {"likelihood": _matrices_data(problem.likelihood)}
+        data["sensor"] = {"likelihood": _matrices_data([c.likelihood for c in cells])}
     data["gamma"] = _exact_text(problem.gamma)
     if notes:
         data["notes"] = dict(notes)
     return data
 
 
-def _matrices_data(matrices: tuple) -> list:
+def _matrices_data(matrices: Sequence) -> list:
     """One matrix for every cell when all are equal, else one per cell (exact strings)."""
     text = [[[_exact_text(v) for v in row] for row in k] for k in matrices]
     return text[0] if all(k == matrices[0] for k in matrices) else text
 
 
-def dumps(problem: Monitoring, notes: Mapping | None = None) -> str:
-    """JSON text of a problem; ``loads(dumps(p)) == p`` exactly."""
-    return json.dumps(to_data(problem, notes), indent=2) + "\n"
+def dumps(problem: Monitoring, notes: Mapping | None = None, form: str = "auto") -> str:
+    """JSON text of a problem in ``form`` (:data:`FORMS`); ``loads(dumps(p)) == p`` exactly."""
+    return json.dumps(to_data(problem, notes, form), indent=2) + "\n"
 
 
-def dump(problem: Monitoring, path: str | Path, notes: Mapping | None = None) -> None:
+def dump(
+    problem: Monitoring, path: str | Path, notes: Mapping | None = None, form: str = "auto"
+) -> None:
     """Write a problem file."""
-    Path(path).write_text(dumps(problem, notes), encoding="utf-8")
+    Path(path).write_text(dumps(problem, notes, form), encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Rewrite a problem file in another form, keeping its notes:
+    ``python -m mabsense.reference.problem_file IN.json --form general --out OUT.json``
+    (to standard output without ``--out``).  The problem read back is the same."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m mabsense.reference.problem_file")
+    parser.add_argument("problem", help="a problem file")
+    parser.add_argument("--form", choices=FORMS, default="general")
+    parser.add_argument("--out", help="the file to write (default: standard output)")
+    args = parser.parse_args(argv)
+    try:
+        problem, notes = load_with_notes(args.problem)
+        text = dumps(problem, notes, args.form)
+    except ProblemError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.out is None:
+        sys.stdout.write(text)
+    else:
+        Path(args.out).write_text(text, encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
