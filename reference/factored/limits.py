@@ -16,6 +16,14 @@ smaller, so each is an upper bound.  With |Z| observations:
   |Z|^d observation sequences); otherwise the order of the plays matters and
   it has at most (n |Z|)^d.
 
+These counts hold for arms of any size n_i (cells with n_i states): a belief node holds
+one marginal per arm whatever n_i is, and each node branches on the |Z| readings of the
+sensed arm.  n_i enters the cost of a node, not their number: a sensing of arm a costs
+O(n_a^2 + n_a |Z|) exact operations (the prediction w_a p and |Z| Bayes updates, each
+interned once per distinct marginal, reference/factored/value_iteration.py), and a
+moving rest arm O(n^2) more; the digits of those Fractions are bounded by
+``reference.limits.exact_digits`` with the cells' own denominators.
+
 Checked against the solver's own counts in tests/test_factored.py
 (``test_size_estimates_bound_the_solver``).
 """
