@@ -118,9 +118,9 @@ def sense(
     for j in range(n):
         noise_lo = add_dn(noise_lo, mul_dn(s[j, 0], km.noise[c, j, 0]))
         noise_hi = add_up(noise_hi, mul_up(s[j, 1], km.noise[c, j, 1]))
-    lo = max(sub_dn(ent_lo, noise_hi), 0.0)
+    lo = max(sub_dn(ent_lo, noise_hi), 0.0)  # <= R <= ln |Z| <= max_info[1]
     hi = min(sub_up(ent_hi, noise_lo), km.max_info[1])
-    return lo, max(hi, lo)
+    return lo, hi
 
 
 @njit(cache=True)
