@@ -6,6 +6,7 @@ mode (V*, every Q*, the optimal set) and against arb (``balls.CellsBallSearch``)
 """
 
 from fractions import Fraction as F
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from mabsense.reference.certify.rounding import arb_bounds, fraction_bounds
 from mabsense.reference.domains import Monitoring, grid_graph
 from mabsense.reference.exact import compare
 from mabsense.reference.model import ProblemError
-from mabsense.reference.problem_file import dump
+from mabsense.reference.problem_file import dump, load
 from mabsense.reference.theory.random_problems import HypothesisSource, distribution
 from mabsense.reference.whittle import arms_from_monitoring
 from mabsense.testing.strategies import cell_instances, cell_problems
@@ -152,6 +153,18 @@ def test_a_symmetric_tie_goes_to_the_exact_mode() -> None:
     assert cert.complete and cert.method.startswith("arb-")
     assert set(cert.optimal_actions) >= {1, 2} and cert.ties_resolved_exactly
     assert cert.optimal_actions == exact_root(spec, 2).optimal_actions
+
+
+def test_the_6x6_three_state_grid_at_three_decisions() -> None:
+    """tests/problems/grid6x6_cells3.json (n = 3, |Z| = 3): the size at which issue 18 asks
+    the fast planners to agree with the exact factored mode and certify at T = 3."""
+    spec = load(Path(__file__).parent / "problems" / "grid6x6_cells3.json")
+    assert spec.cells == 36 and spec.states == (3,) * 36 and spec.observations == 3
+    cert = certify(spec, 3)
+    exact = exact_root(spec, 3)
+    assert cert.complete and cert.optimal_actions == exact.optimal_actions
+    assert cert.v_star.contains(exact.value) and cert.width <= MAX_WIDTH
+    assert all(cert.q_values[a].contains(q) for a, q in exact.q_values.items())
 
 
 def test_root_bounds_are_refused_in_one_line(tmp_path, capsys: pytest.CaptureFixture) -> None:

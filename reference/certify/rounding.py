@@ -42,7 +42,11 @@ Lemma 3 (entropy).  f(x) = -x ln x has f'(x) = -ln x - 1, so on [a, 1] (a > 0)
 is enclosed from the enclosure of ln a (Lemma 2) and Lemma 1.  On [0, b], f >= 0 and
 f <= f(b) when b <= 1/e (f increases there), f <= 1/e otherwise
 (:func:`neg_xlogx_bounds`).  The entropy of a two-point distribution is the sum of its
-two f terms, clamped to [0, ln 2] (:func:`entropy_bounds`).
+two f terms, clamped to [0, ln 2] (:func:`entropy_bounds`).  The entropy of a |Z|-point
+distribution whose points are enclosed one by one, H = sum_z f(eta_z), is the sum of the
+|Z| enclosures of the f terms (each by the above, summed by Lemma 1), and 0 <= H <= ln |Z|,
+so both ends may be clamped there, with ln |Z| enclosed from arb at 200 bits as ln 2 is
+(module ``cells``, note V3; tests/test_certify_cells.py).
 
 Tests: tests/test_certify_rounding.py checks Lemma 1's neighbours, Lemma 2 against arb
 at 200 bits on random, tiny, huge, near-1, near-sqrt(2) and power-of-two arguments
