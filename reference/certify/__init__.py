@@ -6,11 +6,12 @@ set; where enclosures cannot decide, the exact reference does.
 
 Modules, one idea each: ``rounding`` (outward-rounded float64 arithmetic, ln and
 entropy enclosures, with their proofs), ``model`` (the problem's Fractions enclosed),
-``kernels`` (interval exhaustive search and greedy values, numba), ``arms`` (the
-Lagrangian grid minimum), ``bounds`` (the RTBSS root bounds), ``balls`` (the same
-search in python-flint's arb, at any precision), ``exact_mode`` (where the exact
-reference plugs in), ``certificate`` (a decision's certificate) and ``cli``
-(``mabsense certify``).
+``kernels`` (interval exhaustive search and greedy values on binary cells, numba),
+``cells`` (the exhaustive search on n-state cells with a |Z|-ary sensor, numba),
+``arms`` (the Lagrangian grid minimum), ``bounds`` (the RTBSS root bounds, binary
+cells), ``balls`` (the same search in python-flint's arb, at any precision, both kinds
+of cells), ``exact_mode`` (the exact factored mode, which decides what enclosures
+cannot), ``certificate`` (a decision's certificate) and ``cli`` (``mabsense certify``).
 
 The floats here are the ends of enclosures, never approximations of exact values:
 each one is proven below or above its exact number (``rounding``), so every
