@@ -12,9 +12,9 @@ maps errors to exit codes, each as one line on stderr of at most 299 characters
 (no traceback for any input):
 
 * bad input (a malformed problem file, a bad option, an instance too big, a
-  damaged or busy result store): :class:`~mabsense.options.UsageError` or a
-  ``ValueError`` naming the field, exit code 2 (an argparse error raises
-  ``SystemExit(2)``, as argparse itself does);
+  damaged or busy result store, a planner plugin that fails to load):
+  :class:`~mabsense.options.UsageError` or a ``ValueError`` naming the field, exit
+  code 2 (an argparse error raises ``SystemExit(2)``, as argparse itself does);
 * Ctrl-C: "interrupted", exit code 130 (``reproduce`` prints how to resume);
 * anything else is a bug: one line naming the exception, exit code 1;
   ``MABSENSE_TRACEBACK=1`` re-raises it with its traceback.
@@ -84,8 +84,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: list[str]) -> int:
     try:
         args = _parser().parse_args(argv)
-    except UsageError as error:
-        _say(error.prog or "mabsense", error)
+    except (UsageError, ValueError) as error:  # a ValueError: a planner plugin failed to load
+        _say(getattr(error, "prog", None) or "mabsense", error)
         raise SystemExit(EXIT_BAD_INPUT) from None
     except KeyboardInterrupt:
         print("mabsense: interrupted", file=sys.stderr)

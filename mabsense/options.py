@@ -16,6 +16,7 @@ unwritable ``--tree`` or ``--reports`` fails at once instead of after the search
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 from collections.abc import Sequence
@@ -32,8 +33,10 @@ __all__ = [
     "UsageError",
     "byte_size",
     "horizons",
+    "nonnegative_float",
     "nonnegative_int",
     "one_line",
+    "positive_float",
     "positive_int",
     "seconds",
     "seed",
@@ -118,6 +121,27 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {shorten(str(value))}")
     return value
+
+
+def _number(text: str, minimum: float, strict: bool) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {shorten(text)!r}") from None
+    if not math.isfinite(value) or value < minimum or (strict and value == minimum):
+        bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
+        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {shorten(text)!r}")
+    return value
+
+
+def nonnegative_float(text: str) -> float:
+    """An argparse type: a finite number >= 0."""
+    return _number(text, 0.0, False)
+
+
+def positive_float(text: str) -> float:
+    """An argparse type: a finite number > 0."""
+    return _number(text, 0.0, True)
 
 
 def nonnegative_int(text: str) -> int:

@@ -68,7 +68,7 @@ def test_text_output(capsys: pytest.CaptureFixture) -> None:
         (["--planner", "rtbss", "--sims", "10"], "--sims applies to --planner pomcp"),
         (["--planner", "rtbss", "--bound", "gittins"], "invalid choice"),
         (["--planner", "pomcp", "--sims", "0"], "must be at least 1"),
-        (["--planner", "greedy"], "invalid choice"),
+        (["--planner", "nonsense"], "invalid choice"),
         (["--planner", "exhaustive", "--max-nodes", "5"], "belief nodes for exhaustive search"),
     ],
 )

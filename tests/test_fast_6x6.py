@@ -23,7 +23,7 @@ from mabsense.fast.search.bounds import (
 )
 from mabsense.fast.search.exhaustive import search
 from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
-from mabsense.fast.search.whittle import search_state
+from mabsense.fast.search.search_bounds import search_bounds
 
 TIE = 1e-12
 
@@ -343,7 +343,7 @@ def test_three_step_relaxed_equals_the_tree_on_the_grid(tied: bool) -> None:
         for horizon in (2, 3, 4, 5, 6):
             for below in (False, True) if horizon > 2 else (False,):  # h >= 2
                 b = _root(fp, belief, horizon)
-                ws = search_state(fp, belief, horizon, None)
+                sb = search_bounds(fp, belief, horizon, BOUND_PK, True)
                 here, d = x, 0
                 if below:
                     here, d = int(fp.action_set(x)[-1]), 1
@@ -352,7 +352,7 @@ def test_three_step_relaxed_equals_the_tree_on_the_grid(tied: bool) -> None:
                 upper = np.zeros(9)
                 n = _row_at(b, here, d, row)
                 for _ in range(2):  # the second time with _fresh_reward's memo filled
-                    lower = node_bounds(BOUND_PK, True, b, ws, here, d, row)
+                    lower = node_bounds(sb, b, here, d, row)
                     tree_lower = _tree_bounds(b, here, d, row, upper)
                     assert [float(u).hex() for u in row[2, :n]] == [
                         float(u).hex() for u in upper[:n]

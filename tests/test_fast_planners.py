@@ -12,12 +12,8 @@ from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.belief import Belief, initial_belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import exhaustive, rtbss
-from mabsense.fast.search.bounds import (
-    bound_code,
-    greedy_action,
-    greedy_value,
-    relaxed_greedy_value,
-)
+from mabsense.fast.search.bound_registry import bound_code
+from mabsense.fast.search.bounds import greedy_action, greedy_value, relaxed_greedy_value
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, plan
 from mabsense.reference.domains import Monitoring, grid_graph
 from mabsense.reference.problem_file import load

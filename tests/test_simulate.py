@@ -13,9 +13,15 @@ from mabsense.fast.model.belief import Belief, update
 from mabsense.fast.model.information import binary_entropy, mutual_information
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import planners
+from mabsense.fast.search.baselines import Greedy, Random
 from mabsense.fast.search.bounds import greedy_action
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive
-from mabsense.fast.simulate.baselines import Greedy, Random, planner_label
+from mabsense.fast.search.registry import (
+    PlannerEntry,
+    planner_label,
+    register_planner,
+    unregister_planner,
+)
 from mabsense.fast.simulate.loop import STEP_KEYS, Trajectory, simulate, streams
 from tests.cases import CASES
 
@@ -191,24 +197,27 @@ class Stubborn:
 
     bad: bool = False
 
-    def _search(
-        self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
+    def search(
+        self, problem: FactoredProblem, belief: Belief, horizon: int, *, rng: object, tree: bool
     ) -> Decision:
         action = problem.cells if self.bad else problem.action_set(belief.x)[-1]
         return Decision(action, 0.0, {}, 1, 1, 0.0)
 
 
-def test_any_settings_plan_accepts_plug_in(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A planner added to plan's PLANNER_TYPES (e.g. an index policy) needs no change here."""
+def test_any_registered_planner_plugs_in() -> None:
+    """A planner registered with the registry (fast/search/registry.py) needs no change here."""
     problem = problem_of("3x1-case1-middle")
     with pytest.raises(ValueError, match="settings"):
         simulate(Stubborn(), problem, steps=2, horizon=1, rng=0)
-    monkeypatch.setattr(planners, "PLANNER_TYPES", (*planners.PLANNER_TYPES, Stubborn))
-    traj = simulate(Stubborn(), problem, steps=4, horizon=2, rng=0)
-    assert traj.planner == "stubborn-False"
-    assert list(traj.action) == [2, 2, 2, 2]
-    with pytest.raises(ValueError, match="not in A"):
-        simulate(Stubborn(bad=True), problem, steps=2, horizon=1, rng=0)
+    register_planner(PlannerEntry("stubborn", Stubborn, "the last action of A(x)"))
+    try:
+        traj = simulate(Stubborn(), problem, steps=4, horizon=2, rng=0)
+        assert traj.planner == "stubborn-False"
+        assert list(traj.action) == [2, 2, 2, 2]
+        with pytest.raises(ValueError, match="not in A"):
+            simulate(Stubborn(bad=True), problem, steps=2, horizon=1, rng=0)
+    finally:
+        unregister_planner("stubborn")
 
 
 def test_planner_labels() -> None:

@@ -11,9 +11,9 @@ from PIL import Image
 
 from mabsense.cli import main
 from mabsense.fast.experiments.store import ResultStore
+from mabsense.fast.search.baselines import Greedy, Random
 from mabsense.fast.search.planners import POMCP, RTBSS
 from mabsense.fast.simulate import episodes as ep
-from mabsense.fast.simulate.baselines import Greedy, Random
 from mabsense.fast.simulate.loop import STEP_KEYS
 from tests.cases import CASES
 

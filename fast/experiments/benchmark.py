@@ -30,7 +30,7 @@ them alike), with Python's garbage collector off during the timed loop (as
   belief as ``rtbss`` does: mean and median ms, their ratios to exhaustive search,
   action nodes, how often the value is V*, and the tightness U(b) / V*(b) - 1 (mean
   and worst); targets of issue 12 for the default valid bound (DEFAULT_BOUND of
-  fast/search/cli.py): >= 20x on the 6 x 6 grid and >= 5x on the 20 x 20 grid.
+  fast/search/bound_registry.py): >= 20x on the 6 x 6 grid and >= 5x on the 20 x 20 grid.
 * ``pomcp``: POMCP simulations per second at T = 6 from the centre cell; target
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
@@ -69,6 +69,7 @@ from mabsense.fast.experiments.faults import bench_faults
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search.bound_registry import BOUNDS, DEFAULT_BOUND
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
 from mabsense.fast.simulate.bench import bench_loop
 from mabsense.reference.factored import benchmark as factored_benchmark
@@ -240,14 +241,13 @@ def bench_whittle(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[R
 
 #: Issue 12's speed-up targets for the default valid bound at T = 6.
 BOUNDS_TARGETS = {"6x6": 20.0, "20x20": 5.0}
-#: The bounds of the ``bounds`` benchmark, in table order.
-ALL_BOUNDS = ("pu", "pk", "whittle", "whittle-k", "occupancy")
+#: The bounds of the ``bounds`` benchmark, in table order: every bound RTBSS runs with in
+#: the experiments (fast/search/bound_registry.py).
+ALL_BOUNDS = tuple(b.name for b in BOUNDS if b.experiments)
 
 
 def bench_bounds(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
     """Every RTBSS bound against exhaustive search, with tightness (module docstring)."""
-    from mabsense.fast.search.cli import DEFAULT_BOUND
-
     planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
     planners.update({f"rtbss {b}": RTBSS(b) for b in ALL_BOUNDS})
     default = f"rtbss {DEFAULT_BOUND}"

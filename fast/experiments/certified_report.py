@@ -22,8 +22,9 @@ from mabsense.fast.experiments.certify import (
     NEAR,
     verdicts,
 )
-from mabsense.fast.experiments.plan import RTBSS_BOUNDS, Plan
+from mabsense.fast.experiments.plan import Plan
 from mabsense.fast.experiments.runner import AGREE_TOL
+from mabsense.fast.search.registry import label_order
 from mabsense.reference.certify.rounding import fraction_bounds
 
 __all__ = ["write_certified_report"]
@@ -59,15 +60,7 @@ def _planners(records: Sequence[dict], config: str) -> list[str]:
     names = {
         r["planner"] for r in records if r["config"] == config and r["planner"] != "exhaustive"
     }
-    order = {"rtbss": 0, "pomcp": 1}
-
-    def key(p: str) -> tuple:
-        kind, _, option = p.partition("-")
-        if kind == "rtbss":
-            return (order[kind], RTBSS_BOUNDS.index(option), 0)
-        return (order.get(kind, 2), 0, int(option) if option.isdigit() else 0)
-
-    return sorted(names, key=key)
+    return sorted(names, key=label_order)
 
 
 def _coverage(plan: Plan, chosen: dict, certificates: dict) -> list[str]:

@@ -42,6 +42,7 @@ from tqdm import tqdm
 
 from mabsense.fast.experiments.plan import CONFIG_ID, Plan, instance_rng
 from mabsense.fast.experiments.runner import AGREE_TOL
+from mabsense.fast.search.bound_registry import BOUNDS
 
 __all__ = [
     "CERTIFIED_BOUNDS",
@@ -65,8 +66,9 @@ DEFAULT_SAMPLE = 100
 SAMPLE_STREAM = 11
 #: A float verdict this close to its threshold is flagged for certification.
 NEAR = 1e-6
-#: The RTBSS root bounds certified with every decision.
-CERTIFIED_BOUNDS = ("pu", "pk", "whittle", "whittle-k")
+#: The RTBSS root bounds certified with every decision (the bounds reference/certify
+#: encloses: ``Bound.certified`` of fast/search/bound_registry.py).
+CERTIFIED_BOUNDS = tuple(b.name for b in BOUNDS if b.certified)
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mabsense.fast.search.bound_registry import BOUNDS
+from mabsense.fast.search.registry import planner_label
+from mabsense.fast.search.settings import POMCP, RTBSS, Exhaustive
+
 __all__ = [
     "CONFIGS",
     "CONFIG_ID",
@@ -38,12 +42,13 @@ __all__ = [
 
 CONFIGS = ("1", "2-slow", "2-medium", "2-fast")
 CONFIG_ID = {c: i + 1 for i, c in enumerate(CONFIGS)}
-#: The paper's greedy bounds, the valid Lagrangian bounds (issue 5) and the valid
-#: occupancy bound (issue 12).
-RTBSS_BOUNDS = ("pu", "pk", "whittle", "whittle-k", "occupancy")
+#: The bounds RTBSS runs with (fast/search/bound_registry.py, ``Bound.experiments``): the
+#: paper's greedy bounds, the valid Lagrangian bounds (issue 5) and the valid occupancy
+#: bound (issue 12).
+RTBSS_BOUNDS = tuple(b.name for b in BOUNDS if b.experiments)
 #: The occupancy planner's instances per configuration in the ``--full`` plan.
 FULL_OCCUPANCY_BELIEFS = 250
-OCCUPANCY = "rtbss-occupancy"
+OCCUPANCY = planner_label(RTBSS("occupancy"))
 
 
 @dataclass(frozen=True)
@@ -140,11 +145,12 @@ def from_description(data: dict) -> Plan:
 
 
 def planner_names(config: str, plan: Plan, instance: int | None = None) -> list[str]:
-    """The planners run on a configuration (on one of its instances, if given), in
-    record order (exhaustive first)."""
-    names = ["exhaustive"] + [f"rtbss-{b}" for b in RTBSS_BOUNDS]
+    """The planners run on a configuration (on one of its instances, if given), by their
+    labels (fast/search/registry.py), in record order (exhaustive first)."""
+    settings = [Exhaustive(), *(RTBSS(b) for b in RTBSS_BOUNDS)]
     if config == "1":
-        names += [f"pomcp-{n}" for n in plan.pomcp_budgets]
+        settings += [POMCP(n) for n in plan.pomcp_budgets]
+    names = [planner_label(s) for s in settings]
     if instance is not None:
         names = [n for n in names if plan.runs(n, instance)]
     return names

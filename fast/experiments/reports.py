@@ -44,19 +44,17 @@ from mabsense.fast.experiments import paper
 from mabsense.fast.experiments.plan import OCCUPANCY
 from mabsense.fast.experiments.runner import AGREE_TOL
 from mabsense.fast.experiments.stats import wilson_interval
+from mabsense.fast.search.bound_registry import BOUNDS
+from mabsense.fast.search.registry import label_order
 
 if TYPE_CHECKING:
     from mabsense.fast.experiments.plan import Plan
 
 __all__ = ["Coverage", "coverage", "write_reports"]
 
-BOUND_NAMES = {
-    "pu": "P_u greedy (paper)",
-    "pk": "P_k greedy (paper)",
-    "whittle": "Lagrangian (valid)",
-    "whittle-k": "Lagrangian k-step (valid)",
-    "occupancy": "occupancy LP dual (valid)",
-}
+#: The reports' name of each bound RTBSS runs with (fast/search/bound_registry.py), in
+#: the bounds' order.
+BOUND_NAMES = {b.name: b.label for b in BOUNDS if b.experiments}
 DYNAMICS = ("slow", "medium", "fast")
 
 
@@ -452,7 +450,7 @@ def run_time(
     """Total planner seconds per configuration and planner (wall time of the searches)."""
     by = _group(records, "config", "planner")
     configs = sorted({c for c, _ in by})
-    planners = sorted({p for _, p in by}, key=_planner_order)
+    planners = sorted({p for _, p in by}, key=label_order)
 
     def total(rs: list[dict], names: list[str]) -> str:
         text = f"{sum(r['seconds'] for r in rs):.2f}"
@@ -473,14 +471,6 @@ def run_time(
         _table(rows, ["configuration", *planners, "total"]),
         "",
     ]
-
-
-def _planner_order(name: str) -> tuple:
-    kind, _, option = name.partition("-")
-    rank = {"exhaustive": 0, "rtbss": 1, "pomcp": 2}[kind]
-    if kind == "rtbss":
-        return (rank, list(BOUND_NAMES).index(option), 0)
-    return (rank, 0, int(option) if option else 0)
 
 
 # -- the two reports --------------------------------------------------------------------

@@ -51,7 +51,8 @@ from mabsense.fast.experiments.plan import CONFIG_ID, Plan, Task, instance_rng, 
 from mabsense.fast.experiments.store import ResultStore
 
 if TYPE_CHECKING:
-    from mabsense.fast.search.planners import Decision, Planner
+    from mabsense.fast.search.decision import Decision
+    from mabsense.fast.search.registry import Planner
 
 __all__ = ["AGREE_TOL", "Interrupted", "TaskFailed", "check_plan", "run_task", "run_tasks"]
 
@@ -82,16 +83,11 @@ class TaskFailed(RuntimeError):
 
 
 def _settings(name: str) -> Planner:
-    """The settings of a planner named in a task ("rtbss-pk", "pomcp-100", ...)."""
-    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive
+    """The settings of a planner named in a task by its label ("rtbss-pk", "pomcp-100",
+    ...; fast/search/registry.py)."""
+    from mabsense.fast.search.registry import settings_for_label
 
-    if name == "exhaustive":
-        return Exhaustive()
-    if name.startswith("rtbss-"):
-        return RTBSS(bound=name.removeprefix("rtbss-"))
-    if name.startswith("pomcp-"):
-        return POMCP(simulations=int(name.removeprefix("pomcp-")))
-    raise ValueError(f"unknown planner {name!r}")
+    return settings_for_label(name)
 
 
 def run_task(task: Task) -> list[dict]:
@@ -99,6 +95,7 @@ def run_task(task: Task) -> list[dict]:
     from mabsense.fast.experiments.instances import paper_instance
     from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.planners import plan as run_planner
+    from mabsense.fast.search.settings import POMCP
 
     spec = paper_instance(instance_rng(task.seed, task.config, task.instance), task.config)
     problem = FactoredProblem.from_monitoring(spec)
@@ -107,12 +104,12 @@ def run_task(task: Task) -> list[dict]:
     for horizon in task.horizons:
         optimum = None
         for name in task.planners:
-            rng = None
-            if name.startswith("pomcp-"):
-                budget = int(name.removeprefix("pomcp-"))
+            settings, rng = _settings(name), None
+            if isinstance(settings, POMCP):  # the budget keys POMCP's stream
+                budget = settings.simulations
                 key = [task.seed, CONFIG_ID[task.config], task.instance, horizon, budget]
                 rng = np.random.default_rng(key)
-            decision = run_planner(_settings(name), problem, belief, horizon, rng=rng)
+            decision = run_planner(settings, problem, belief, horizon, rng=rng)
             if optimum is None:
                 optimum = decision
             records.append(_record(task, spec.x0, horizon, name, decision, optimum))

@@ -2,8 +2,8 @@
 
 Assumptions: factored beliefs (fast/model/problem.py); U from a *valid* bound code of
 fast/search/bounds.py (``node_bounds``; the Lagrangian bounds of fast/search/whittle.py,
-default ``whittle-k``: a name of ``index.VALID_BOUNDS``, which leaves out the occupancy
-bound, whose deep rows live in RTBSS's layers); L from the exact expected value of a
+default ``whittle-k``: a name of ``bound_registry.VALID_BOUNDS``, which leaves out the
+occupancy bound, whose deep rows live in RTBSS's layers); L from the exact expected value of a
 default policy (greedy pi_G, or the index policy of fast/search/index.py) below the
 frontier.  The search is
 AEMS2 (Ross, Pineau, Paquet and Chaib-draa 2008) on the finite-horizon tree of eq. (3).
@@ -79,7 +79,8 @@ nodes and doubles up to ``max_nodes`` (trees up to REUSE_CAPACITY nodes are kept
 problem's next decision).  To evaluate a node the kernel sets the search's one
 LazyBelief (and the Lagrangian state's arm-tree nodes, ``sense_cell``) to the node's
 belief by resetting the touched cells to the root and touching the cells of its path
-from the root (at most T), then calls ``node_bounds`` as RTBSS does.  Where the arm
+from the root (at most T), then calls ``node_bounds`` as RTBSS does, with the search's
+one bound bundle (fast/search/search_bounds.py).  Where the arm
 trees of fast/search/whittle.py would exceed ``arms.COMPACT_ABOVE`` = 1e6 nodes
 (M (3^T - 1) / 2: 6 x 6 at T = 10, 20 x 20 from T = 8), ``whittle-k`` comes from the
 compact trees of fast/search/arms.py instead (the same values,
@@ -91,7 +92,6 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -106,46 +106,33 @@ from mabsense.fast.search.arms import (
     ArmState,
     arm_row,
     arm_state,
-    check_trees,
     empty_arm_state,
     reset_arm,
     restore_arm,
     sense_arm,
     uses_compact_trees,
 )
-from mabsense.fast.search.bounds import (
-    BOUND_NONE,
-    WHITTLE_VARIANTS,
-    greedy_index,
-    node_bounds,
-)
-from mabsense.fast.search.index import (
-    IndexState,
-    check_lookahead,
-    index_choice,
-    new_index_state,
-    policy_value,
-    valid_bound_code,
-)
+from mabsense.fast.search.bound_registry import BOUND_NONE, bound_named, valid_bound_code
+from mabsense.fast.search.bounds import greedy_index, node_bounds
+from mabsense.fast.search.decision import Decision
+from mabsense.fast.search.index import IndexState, index_choice, new_index_state, policy_value
+from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
 from mabsense.fast.search.tree import Trace, new_trace
-from mabsense.fast.search.whittle import WhittleState, restore_cell, search_state, sense_cell
+from mabsense.fast.search.whittle import restore_cell, sense_cell
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
     from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.planners import Decision
 
-__all__ = ["POLICIES", "STOP_REASONS", "Anytime", "AnytimeTree", "plot_trace", "search"]
-
-#: Default policies of the lower bound.
-POLICIES = ("greedy", "index")
+__all__ = ["STOP_REASONS", "AnytimeTree", "plot_trace", "search"]
 #: Why a search stopped (``Decision.stats["stopped"]``), by kernel code.
 STOP_REASONS = {1: "gap", 2: "closed", 3: "max_nodes", 4: "time_limit"}
 _RUNNING, _GAP, _CLOSED, _FULL, _TIME = 0, 1, 2, 3, 4
 #: Children slots: not expanded, or no child (p(z | b, a) = 0).
 NOT_EXPANDED, NO_CHILD = -1, -2
-#: Slots of ``meta``: belief nodes used, expansions, bound code, greedy policy, track the
-#: arm nodes of fast/search/whittle.py, use the compact arm trees of fast/search/arms.py.
+#: Slots of ``meta``: belief nodes used, expansions, the settings' bound code (the kernels
+#: read the bundle's), greedy policy, track the arm nodes of fast/search/whittle.py, use the
+#: compact arm trees of fast/search/arms.py.
 M_NODES, M_EXPANDED, M_CODE, M_GREEDY, M_TRACK, M_ARMS, M_SOLVED, M_EXACT = range(8)
 #: Belief nodes with at most this many decisions left are solved exactly when created
 #: (eq. 3 by depth-first recursion: U = L = V*_h), so they are closed leaves of the tree.
@@ -157,70 +144,6 @@ REUSE_CAPACITY = 1 << 14
 FIRST_CAPACITY = 1024
 #: Longest batch between two looks at the clock (seconds).
 MAX_SLICE = 0.05
-
-
-@dataclass(frozen=True)
-class Anytime:
-    """Best-first search with a certified gap (module docstring).
-
-    Attributes:
-        bound: the valid upper bound U, default ``"whittle-k"`` (a name of
-            ``index.VALID_BOUNDS``).
-        policy: the default policy of the lower bound below the frontier, default
-            ``"greedy"`` (pi_G) or ``"index"`` (fast/search/index.py).
-        lookahead: the index policy's lookahead H, default 4 (1..12; unused by greedy).
-        gap: stop when U(root) - L(root) <= gap, default 0.0 (nats, >= 0).
-        relative_gap: stop when U(root) - L(root) <= relative_gap * U(root), default 0.0
-            (>= 0; 0.01 is 1%).
-        time_limit: stop after this many seconds, default None (no limit; > 0).
-        max_nodes: stop before the tree could exceed this many belief nodes, default
-            500000 (>= 1; about 330 bytes each).
-        trees: where ``whittle-k`` is computed, default ``"auto"`` (fast/search/arms.py's
-            compact trees when fast/search/whittle.py's would exceed 1e6 nodes), or
-            ``"whittle"``, ``"compact"`` (the same values either way).
-    """
-
-    bound: str = "whittle-k"
-    policy: str = "greedy"
-    lookahead: int = 4
-    gap: float = 0.0
-    relative_gap: float = 0.0
-    time_limit: float | None = None
-    max_nodes: int = 500_000
-    trees: str = "auto"
-
-    def __post_init__(self) -> None:
-        valid_bound_code(self.bound)
-        check_trees(self.trees, self.bound)
-        if self.policy not in POLICIES:
-            raise ValueError(f"policy: expected one of {list(POLICIES)}, got {self.policy!r}")
-        check_lookahead(self.lookahead)
-        for name in ("gap", "relative_gap"):
-            g = getattr(self, name)
-            number = isinstance(g, int | float) and not isinstance(g, bool)
-            if not number or not math.isfinite(g) or g < 0:
-                raise ValueError(f"{name}: expected a finite number >= 0, got {g!r}")
-        t = self.time_limit
-        if t is not None and (
-            isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) or t <= 0
-        ):
-            raise ValueError(f"time_limit: expected None or a finite number > 0 (s), got {t!r}")
-        n = self.max_nodes
-        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-            raise ValueError(f"max_nodes: expected an integer >= 1, got {n!r}")
-
-    def _search(
-        self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
-    ) -> Decision:
-        return search(self, problem, belief, horizon, tree)
-
-    @property
-    def _warm_extra(self) -> tuple[Anytime, ...]:
-        """Settings whose kernels ``warm_up`` also compiles: the compact trees, which the
-        warm-up's small problem would not reach in ``"auto"``."""
-        if self.bound == "whittle-k" and self.trees == "auto":
-            return (replace(self, trees="compact", time_limit=None, max_nodes=50),)
-        return ()
 
 
 # -- the tree (numba) -------------------------------------------------------------------
@@ -338,9 +261,10 @@ def _grow(tr: AnytimeTree, capacity: int) -> AnytimeTree:
 
 
 @njit(cache=True)
-def _reset(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState) -> None:
+def _reset(tr: AnytimeTree, b: LazyBelief, sb: SearchBounds, arms: ArmState) -> None:
     """Back to the root belief: every touched cell to its root version (and arm nodes)."""
     track, compact = tr.meta[M_TRACK] == 1, tr.meta[M_ARMS] == 1
+    ws = sb.whittle
     for k in range(b.meta[0]):
         c = b.path[k]
         b.p[c], b.t[c], b.version[c] = b.root_p[c], 0, 0
@@ -352,10 +276,10 @@ def _reset(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState) -> 
 
 
 @njit(cache=True)
-def _goto(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState, n: int) -> None:
+def _goto(tr: AnytimeTree, b: LazyBelief, sb: SearchBounds, arms: ArmState, n: int) -> None:
     """Set b (and the arm nodes) to belief node n: touch its path from the root."""
     track, compact = tr.meta[M_TRACK] == 1, tr.meta[M_ARMS] == 1
-    _reset(tr, b, ws, arms)
+    _reset(tr, b, sb, arms)
     k = n
     while k > 0:
         tr.path[tr.depth[k]] = k
@@ -364,7 +288,7 @@ def _goto(tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState, n: i
         k = tr.path[dd]
         touch(b, tr.cell[k], tr.post[k], dd)
         if track:
-            sense_cell(ws, tr.cell[k], dd - 1, tr.obs[k])
+            sense_cell(sb.whittle, tr.cell[k], dd - 1, tr.obs[k])
         if compact:
             sense_arm(arms, tr.cell[k], dd - 1, tr.obs[k])
 
@@ -454,7 +378,7 @@ def _solve(tr: AnytimeTree, b: LazyBelief, n: int) -> None:
 def _evaluate(
     tr: AnytimeTree,
     b: LazyBelief,
-    ws: WhittleState,
+    sb: SearchBounds,
     arms: ArmState,
     ix: IndexState,
     off: Trace,
@@ -485,7 +409,7 @@ def _evaluate(
         _refresh(tr, b, n)
         return
     greedy, compact = tr.meta[M_GREEDY] == 1, tr.meta[M_ARMS] == 1
-    value = node_bounds(BOUND_NONE if compact else tr.meta[M_CODE], greedy, b, ws, x, d, row)
+    value = node_bounds(sb, b, x, d, row)  # sb.code: BOUND_NONE with the compact trees
     if compact:
         arm_row(arms, b, x, d, row)
     if not greedy:
@@ -511,7 +435,7 @@ def _new_node(
 def _expand(
     tr: AnytimeTree,
     b: LazyBelief,
-    ws: WhittleState,
+    sb: SearchBounds,
     arms: ArmState,
     ix: IndexState,
     off: Trace,
@@ -520,7 +444,7 @@ def _expand(
 ) -> None:
     """Create and evaluate the children tau(n, a_j, z) of positive probability."""
     track, compact = tr.meta[M_TRACK] == 1, tr.meta[M_ARMS] == 1
-    _goto(tr, b, ws, arms, n)
+    _goto(tr, b, sb, arms, n)
     d, x = tr.depth[n], tr.cell[n]
     a, s = b.actions[x, j], tr.s[n, j]
     pz0, pz1 = likelihoods(b, s)
@@ -533,11 +457,11 @@ def _expand(
         c = _new_node(tr, n, j, z, eta, d + 1, a, p)
         tr.child[n, j, z] = c
         old = touch(b, a, p, d + 1)
-        saved = sense_cell(ws, a, d, z) if track else 0
+        saved = sense_cell(sb.whittle, a, d, z) if track else 0
         kept = sense_arm(arms, a, d, z) if compact else 0
-        _evaluate(tr, b, ws, arms, ix, off, c)
+        _evaluate(tr, b, sb, arms, ix, off, c)
         if track:
-            restore_cell(ws, a, saved)
+            restore_cell(sb.whittle, a, saved)
         if compact:
             restore_arm(arms, a, kept)
         untouch(b, a, old)
@@ -568,7 +492,7 @@ def _select(tr: AnytimeTree, b: LazyBelief) -> tuple[int, int]:
 def _run(
     tr: AnytimeTree,
     b: LazyBelief,
-    ws: WhittleState,
+    sb: SearchBounds,
     arms: ArmState,
     ix: IndexState,
     off: Trace,
@@ -592,7 +516,7 @@ def _run(
             reason = _FULL
             break
         n, j = _select(tr, b)
-        _expand(tr, b, ws, arms, ix, off, n, j)
+        _expand(tr, b, sb, arms, ix, off, n, j)
         k = n
         while k >= 0:
             _refresh(tr, b, k)
@@ -604,7 +528,7 @@ def _run(
 def _start(
     tr: AnytimeTree,
     b: LazyBelief,
-    ws: WhittleState,
+    sb: SearchBounds,
     arms: ArmState,
     ix: IndexState,
     off: Trace,
@@ -612,15 +536,15 @@ def _start(
 ) -> None:
     """Create and evaluate the root (cell x, depth 0)."""
     n = _new_node(tr, -1, -1, -1, 1.0, 0, x, 0.0)
-    _evaluate(tr, b, ws, arms, ix, off, n)
+    _evaluate(tr, b, sb, arms, ix, off, n)
 
 
 @njit(cache=True)
 def _policy_choice(
-    tr: AnytimeTree, b: LazyBelief, ws: WhittleState, arms: ArmState, ix: IndexState
+    tr: AnytimeTree, b: LazyBelief, sb: SearchBounds, arms: ArmState, ix: IndexState
 ) -> int:
     """The default policy's action index at the root."""
-    _reset(tr, b, ws, arms)
+    _reset(tr, b, sb, arms)
     x = tr.cell[0]
     if tr.meta[M_GREEDY] == 1:
         return greedy_index(tr.r[0], b.n_actions[x])
@@ -692,57 +616,68 @@ def _slice(elapsed: float, limit: float | None) -> float:
 
 
 def search(
-    settings: Anytime, problem: FactoredProblem, belief: Belief, horizon: int, tree: bool
+    problem: FactoredProblem,
+    belief: Belief,
+    horizon: int,
+    *,
+    bound: str,
+    policy: str,
+    lookahead: int,
+    gap: float,
+    relative_gap: float,
+    time_limit: float | None,
+    max_nodes: int,
+    trees: str,
+    tree: bool,
 ) -> Decision:
-    """Run the anytime search at ``belief`` (inputs checked by ``plan``); a Decision whose
-    stats hold ``lower``, ``upper``, ``gap``, ``stopped`` and the ``trace``."""
-    from mabsense.fast.search.planners import Decision
-
+    """Run the anytime search at ``belief`` (``Anytime.search``, whose fields these are;
+    inputs checked by ``plan``); a Decision whose stats hold ``lower``, ``upper``, ``gap``,
+    ``stopped`` and the ``trace``."""
     start = time.perf_counter()
-    code = valid_bound_code(settings.bound)
-    greedy = settings.policy == "greedy"
+    code = valid_bound_code(bound)
+    greedy = policy == "greedy"
     model = problem.search_model(horizon)
     b = root_belief(model, np.array(belief.p))
     bounded = horizon > EXACT_H  # else the root is solved at once and needs no bound
-    compact = bounded and uses_compact_trees(problem, horizon, code, settings.trees)
-    variant = WHITTLE_VARIANTS.get(code) if bounded and not compact else None
-    ws = search_state(problem, belief, horizon, variant)
+    compact = bounded and uses_compact_trees(problem, horizon, code, trees)
+    # With the compact trees (or no bound) node_bounds gives U = +inf and L, and arm_row U.
+    searched = code if bounded and not compact else BOUND_NONE
+    sb = search_bounds(problem, belief, horizon, searched, greedy)
+    track = bound_named(bound).whittle is not None and searched != BOUND_NONE
     arms = arm_state(problem, belief, horizon) if compact else empty_arm_state(problem, horizon)
-    ix = _index_state_for(problem, model, 1 if greedy else settings.lookahead)
+    ix = _index_state_for(problem, model, 1 if greedy else lookahead)
     off = new_trace(horizon, model.actions.shape[1])
     meta = np.array(
-        [0, 0, code, int(greedy), int(variant is not None), int(compact), 0, EXACT_H],
+        [0, 0, code, int(greedy), int(track), int(compact), 0, EXACT_H],
         dtype=np.int64,
     )
-    tr, capacity = _tree_for(problem, horizon, settings.max_nodes, meta)
-    _start(tr, b, ws, arms, ix, off, belief.x)
+    tr, capacity = _tree_for(problem, horizon, max_nodes, meta)
+    _start(tr, b, sb, arms, ix, off, belief.x)
     trace = [(time.perf_counter() - start, *_status(tr))]
-    budget, reason = (8 if settings.time_limit is not None else 256), _RUNNING
+    budget, reason = (8 if time_limit is not None else 256), _RUNNING
     while True:
         before = time.perf_counter()
         done_before = trace[-1][4]
-        reason, *status = _run(
-            tr, b, ws, arms, ix, off, budget, settings.gap, settings.relative_gap, capacity
-        )
+        reason, *status = _run(tr, b, sb, arms, ix, off, budget, gap, relative_gap, capacity)
         now = time.perf_counter()
         trace.append((now - start, *status))
-        if reason == _FULL and capacity < settings.max_nodes:
-            capacity = min(2 * capacity, settings.max_nodes)
+        if reason == _FULL and capacity < max_nodes:
+            capacity = min(2 * capacity, max_nodes)
             tr = _grow(tr, capacity)
             _keep(problem, horizon, tr, capacity)
             continue
         if reason != _RUNNING:
             break
-        if settings.time_limit is not None and now - start >= settings.time_limit:
+        if time_limit is not None and now - start >= time_limit:
             reason = _TIME
             break
         per = (now - before) / max(trace[-1][4] - done_before, 1)
-        budget = max(1, min(int(_slice(now - start, settings.time_limit) / per), 1 << 20))
-        if settings.time_limit is None:
+        budget = max(1, min(int(_slice(now - start, time_limit) / per), 1 << 20))
+        if time_limit is None:
             budget = max(budget, 4 * (trace[-1][4] - done_before))
-    policy_j = int(_policy_choice(tr, b, ws, arms, ix))
+    policy_j = int(_policy_choice(tr, b, sb, arms, ix))
     seconds = time.perf_counter() - start
-    d = _decision(Decision, tr, problem, belief, policy_j, seconds, reason, trace, tree)
+    d = _decision(tr, problem, belief, policy_j, seconds, reason, trace, tree)
     d.stats["bound_trees"] = "compact (arms.py)" if compact else "whittle.py"
     if not bounded:
         d.stats["bound_trees"] = "none (solved at the root)"
@@ -750,7 +685,6 @@ def search(
 
 
 def _decision(
-    decision: type,
     tr: AnytimeTree,
     problem: FactoredProblem,
     belief: Belief,
@@ -774,7 +708,7 @@ def _decision(
             best_j, best = j, candidates[j]
     lower, upper = float(f["lower"][0]), float(f["upper"][0])
     q_values = {actions[j]: q for j, q in candidates.items()}
-    return decision(
+    return Decision(
         action=actions[best_j],
         value=lower,
         q_values=q_values,

@@ -27,7 +27,8 @@ The upper bound of an action node, used by RTBSS, is
 
     U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),   U_0 = 0,
 
-with U_h(b) selected by an integer code (:data:`BOUND_CODES`) so that more bounds
+with U_h(b) selected by an integer code (the bound's ``code`` in
+fast/search/bound_registry.py, the one table of bound names) so that more bounds
 plug into the same switch of :func:`node_bounds`
 (tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid checks U and
 the pruning against a plain-Python RTBSS):
@@ -97,52 +98,33 @@ from mabsense.fast.model.information import (
     root_belief,
     sensing_information,
 )
+from mabsense.fast.search.bound_registry import (
+    BOUND_NONE,
+    BOUND_OCCUPANCY,
+    BOUND_PK,
+    BOUND_PU,
+    BOUND_WHITTLE,
+    BOUND_WHITTLE_K,
+)
 from mabsense.fast.search.whittle import WhittleState, one_step_bound, whittle_row
 from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
     from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.fast.search.search_bounds import SearchBounds
 
 __all__ = [
-    "BOUND_CODES",
     "BOUND_NONE",
     "BOUND_OCCUPANCY",
     "BOUND_PK",
     "BOUND_PU",
     "BOUND_WHITTLE",
     "BOUND_WHITTLE_K",
-    "bound_code",
     "greedy_action",
     "greedy_value",
     "relaxed_greedy_value",
 ]
-
-BOUND_NONE = 0
-BOUND_PU = 1
-BOUND_PK = 2
-BOUND_WHITTLE = 3
-BOUND_WHITTLE_K = 4
-BOUND_OCCUPANCY = 5
-#: Bound names and their kernel codes.
-BOUND_CODES = {
-    "none": BOUND_NONE,
-    "pu": BOUND_PU,
-    "pk": BOUND_PK,
-    "whittle": BOUND_WHITTLE,
-    "whittle-k": BOUND_WHITTLE_K,
-    "occupancy": BOUND_OCCUPANCY,
-}
-#: The Lagrangian variant (fast/search/whittle.py) of each Whittle code.
-WHITTLE_VARIANTS = {BOUND_WHITTLE: "plain", BOUND_WHITTLE_K: "k"}
-
-
-def bound_code(name: object) -> int:
-    """The kernel code of a bound name; ValueError naming the known names otherwise."""
-    if not isinstance(name, str) or name not in BOUND_CODES:
-        raise ValueError(f"bound: expected one of {sorted(BOUND_CODES)}, got {name!r}")
-    return BOUND_CODES[name]
-
 
 #: Tree kinds of the greedy-tree kernel.
 MODE_GREEDY = 0
@@ -698,22 +680,21 @@ def _greedy_three(b: LazyBelief, x: int, d: int, row: np.ndarray) -> float:
 
 
 @njit(cache=True)
-def node_bounds(
-    code: int, lower: bool, b: LazyBelief, ws: WhittleState, x: int, d: int, row: np.ndarray
-) -> float:
-    """U(b, a) of every action of cell x into row[2], and L(b) (lower) as the result.
+def node_bounds(sb: SearchBounds, b: LazyBelief, x: int, d: int, row: np.ndarray) -> float:
+    """U(b, a) of every action of cell x into row[2], and L(b) (``sb.lower``) as the result.
 
     row[0], row[1] hold s and R(b, a) of the actions A(x) at depth d (h = T - d):
 
         U(b, a) = R(b, a) + gamma * sum_z p(z | b, a) U_{h-1}(tau(b, a, z)),   U_0 = 0,
 
-    with U_{h-1} the bound of the code (module docstring), so U(b, a) = R(b, a) at
-    h = 1; BOUND_NONE gives +inf.  L(b) = V^{pi_G}_h(b), or -inf without ``lower``.
+    with U_{h-1} the bound of the code ``sb.code`` (module docstring), so U(b, a) = R(b, a)
+    at h = 1; BOUND_NONE gives +inf.  L(b) = V^{pi_G}_h(b), or -inf without ``sb.lower``.
+    ``sb`` is the search's bound bundle (fast/search/search_bounds.py), read once here.
     The switch over bound codes is the ``bounded`` block: BOUND_PU and BOUND_PK add
     relaxed greedy trees (``_bound_tree``), all trees are evaluated in one
-    evaluate_trees call; the Whittle codes read ``ws`` (fast/search/whittle.py, which the
-    search keeps at b's cell versions); BOUND_OCCUPANCY leaves +inf at h >= 3 for the
-    search's occupancy layers (module docstring) and reads the exact V_1 at h = 2.
+    evaluate_trees call; the Whittle codes read ``sb.whittle`` (fast/search/whittle.py,
+    which the search keeps at b's cell versions); BOUND_OCCUPANCY leaves +inf at h >= 3 for
+    the search's occupancy layers (module docstring) and reads the exact V_1 at h = 2.
 
     Shortcut at h = 2 (the most numerous nodes): L = R(b, a_G) + gamma sum_z p(z)
     max_{c in A(a_G)} R(tau(b, a_G, z), c), and U_1 at the children of P_k (the
@@ -726,6 +707,7 @@ def node_bounds(
     ``_greedy_three`` (h = 3) (module docstring; tests/test_fast_6x6.py::
     test_three_step_relaxed_equals_the_tree_on_the_grid).
     """
+    code, lower, ws = sb.code, sb.lower, sb.whittle
     h, n = b.horizon - d, b.n_actions[x]
     two = h == 2
     whittle = code in (BOUND_WHITTLE, BOUND_WHITTLE_K)

@@ -20,80 +20,118 @@ plots the anytime search's L and U against time.
 Before any allocation or search the command checks, in closed form, the search's
 depth, tree and memory (``fast.search.limits.check_search``) and that ``--tree``
 can be written.
+
+The planners and their flags are the registry's (fast/search/registry.py): ``--planner``
+takes every registered name, each planner flag is one option (:func:`planner_flags`,
+:func:`add_planner_options`; ``mabsense simulate`` builds its flags the same way), and a
+flag given to a planner that does not take it is refused, so a plugin's planner and its
+flags appear here with no change to this module.  Building the parser imports no kernel.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mabsense.fast.search.registry import Option, PlannerEntry, registered_planners
 from mabsense.options import UsageError, byte_size, positive_int, seed, writable_file
 
 if TYPE_CHECKING:
     from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.planners import Planner
 
-__all__ = ["BOUNDS", "DEFAULT_BOUND", "PLANNERS", "fast_tree_size", "register"]
+__all__ = [
+    "add_planner_options",
+    "fast_tree_size",
+    "planner_flags",
+    "register",
+    "settings_from_options",
+]
 
-PLANNERS = ("exhaustive", "rtbss", "pomcp", "anytime", "index")
-BOUNDS = ("none", "pu", "pk", "whittle", "whittle-k", "occupancy")
-#: The RTBSS bound of ``mabsense plan`` when none is given: the valid k-step
-#: Lagrangian bound (the paper's greedy bounds can prune the optimal action).
-DEFAULT_BOUND = "whittle-k"
 #: The exhaustive search's size refusal when no --max-nodes is given.
 EXHAUSTIVE_MAX_NODES = 10**9
-#: Planners that take each option (an option given to another planner is refused).
-OPTION_PLANNERS = {
-    "bound": ("rtbss", "anytime", "index"),
-    "sims": ("pomcp",),
-    "policy": ("anytime",),
-    "lookahead": ("anytime", "index"),
-    "gap": ("anytime",),
-    "relative_gap": ("anytime",),
-    "time_limit": ("anytime",),
-    "max_nodes": ("exhaustive", "rtbss", "anytime"),
-    "trace": ("anytime",),
-}
 #: Formats of --trace (matplotlib writes them by the file's suffix).
 TRACE_SUFFIXES = (".png", ".pdf", ".svg")
 
+#: A flag and the planners that take it: {flag: [(entry, option), ...]}, registry order.
+Flags = dict[str, list[tuple[PlannerEntry, Option]]]
 
-def _number(text: str, minimum: float, strict: bool) -> float:
+
+def planner_flags(*, fields_only: bool = False) -> Flags:
+    """Every registered planner's flags (fast/search/registry.py), by flag; with
+    ``fields_only`` only those that set a settings field."""
+    out: Flags = {}
+    for entry in registered_planners():
+        for opt in entry.options:
+            if opt.field is not None or not fields_only:
+                out.setdefault(opt.flag, []).append((entry, opt))
+    return out
+
+
+def _help(users: list[tuple[PlannerEntry, Option]]) -> str:
+    """One help line: each distinct text after the planners that share it."""
+    texts: dict[str, list[str]] = {}
+    for entry, opt in users:
+        texts.setdefault(opt.help, []).append(entry.name)
+    line = "; ".join(f"{'/'.join(names)}: {text}" for text, names in texts.items())
+    return line.replace("%", "%%")
+
+
+def add_planner_options(p: argparse.ArgumentParser, flags: Flags) -> Flags:
+    """One argparse option per planner flag (its planners' choices together); a flag the
+    command already defines keeps the command's meaning and is left out.  Returns the
+    flags added."""
+    added: Flags = {}
+    for flag, users in flags.items():
+        if flag in p._option_string_actions:
+            continue
+        first = users[0][1]
+        choices = None
+        if all(opt.choices is not None for _, opt in users):
+            choices = list(dict.fromkeys(c for _, opt in users for c in opt.choices))
+        p.add_argument(
+            flag,
+            dest=first.dest,
+            type=first.type,
+            choices=choices,
+            metavar=first.metavar,
+            help=_help(users),
+        )
+        added[flag] = users
+    return added
+
+
+def settings_from_options(entry: PlannerEntry, args: argparse.Namespace) -> object:
+    """The settings of ``entry`` with the flags given in ``args`` (UsageError for a flag
+    whose condition does not hold, or a value the settings refuse)."""
+    options = [o for o in entry.options if o.field is not None]
+    given = {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest) is not None}
+    for o in options:
+        if o.field in given and o.condition is not None:
+            name, value, words = o.condition
+            current = given[name] if name in given else _default(entry, name)
+            if current != value:
+                raise UsageError(f"{o.flag} applies to {words}")
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value) or value < minimum or (strict and value == minimum):
-        bound = f"> {minimum:g}" if strict else f">= {minimum:g}"
-        raise argparse.ArgumentTypeError(f"expected a finite number {bound}, got {text!r}")
-    return value
+        return entry.settings(**given)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
 
 
-def nonnegative_float(text: str) -> float:
-    """An argparse type: a finite number >= 0."""
-    return _number(text, 0.0, False)
+def _default(entry: PlannerEntry, name: str) -> object:
+    return next(f.default for f in fields(entry.settings) if f.name == name)
 
 
-def positive_float(text: str) -> float:
-    """An argparse type: a finite number > 0."""
-    return _number(text, 0.0, True)
-
-
-def _check_options(args: argparse.Namespace) -> None:
-    """Every option given must apply to the planner (UsageError otherwise)."""
-    for name, planners in OPTION_PLANNERS.items():
-        if getattr(args, name) is not None and args.planner not in planners:
-            option = "--" + name.replace("_", "-")
-            raise UsageError(
-                f"{option} applies to --planner {'/'.join(planners)}, not {args.planner}"
-            )
-    if args.lookahead is not None and args.planner == "anytime" and args.policy != "index":
-        raise UsageError("--lookahead applies to the index policy (--policy index)")
-    if args.trace is not None:
+def _check_options(args: argparse.Namespace, flags: Flags) -> None:
+    """Every planner option given must apply to the planner (UsageError otherwise)."""
+    for flag, users in flags.items():
+        names = [entry.name for entry, _ in users]
+        if getattr(args, users[0][1].dest) is not None and args.planner not in names:
+            raise UsageError(f"{flag} applies to --planner {'/'.join(names)}, not {args.planner}")
+    if getattr(args, "trace", None) is not None:
         path = Path(args.trace)
         if path.suffix.lower() not in TRACE_SUFFIXES:
             raise UsageError(
@@ -103,35 +141,11 @@ def _check_options(args: argparse.Namespace) -> None:
             raise UsageError(f"--trace: folder {str(path.parent)!r} does not exist")
 
 
-def _planner_settings(args: argparse.Namespace) -> Planner:
-    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Exhaustive, Index
+def _planner_settings(args: argparse.Namespace) -> object:
+    from mabsense.fast.search.registry import planner_entry
 
-    _check_options(args)
-    if args.planner == "exhaustive":
-        return Exhaustive()
-    given = {
-        name: getattr(args, name)
-        for name in (
-            "bound",
-            "policy",
-            "lookahead",
-            "gap",
-            "relative_gap",
-            "time_limit",
-            "max_nodes",
-        )
-        if getattr(args, name) is not None
-    }
-    try:
-        if args.planner == "rtbss":
-            return RTBSS(bound=args.bound or DEFAULT_BOUND)
-        if args.planner == "anytime":
-            return Anytime(**given)
-        if args.planner == "index":
-            return Index(**given)
-        return POMCP(simulations=args.sims or 1000)
-    except ValueError as error:
-        raise UsageError(str(error)) from None
+    _check_options(args, args.planner_flags)
+    return settings_from_options(planner_entry(args.planner), args)
 
 
 def fast_tree_size(problem: FactoredProblem, horizon: int, cap: int | None = None) -> int:
@@ -148,11 +162,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.limits import check_search, check_tree
-    from mabsense.fast.search.planners import RTBSS, plan, warm_up
+    from mabsense.fast.search.planners import plan, warm_up
 
     settings = _planner_settings(args)
     problem = FactoredProblem.from_file(args.problem)
-    check_search(
+    size = check_search(
         problem,
         settings,
         args.horizon,
@@ -163,10 +177,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.tree is not None:
         writable_file(args.tree, "--tree")
     warmup_seconds = warm_up(settings)
-    if args.tree is not None and isinstance(settings, RTBSS):  # sized by a first search
-        first = plan(settings, problem, None, args.horizon)
+    if args.tree is not None and not size.tree_sized:  # RTBSS: sized by a first search
+        first = plan(settings, problem, None, args.horizon, rng=np.random.default_rng(args.seed))
         check_tree(
-            first.belief_nodes + first.action_nodes + first.stats["pruned_nodes"],
+            first.belief_nodes + first.action_nodes + first.stats.get("pruned_nodes", 0),
             args.max_memory,
         )
     decision = plan(
@@ -177,6 +191,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
         rng=np.random.default_rng(args.seed),
         tree=args.tree is not None,
     )
+    if args.tree is not None and decision.tree is None:
+        raise UsageError(f"--tree: planner {args.planner} returns no search tree")
+    stats = decision.stats
     out = {
         "action": decision.action,
         "value": decision.value,
@@ -188,12 +205,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "planner": args.planner,
         "settings": dict(vars(settings)),
     }
-    if args.planner == "rtbss":
-        out["stats"] = _rtbss_stats(decision.stats)
-    if args.planner in ("anytime", "index"):
-        out.update({k: decision.stats[k] for k in ("lower", "upper", "gap")})
-    if args.planner == "anytime":
-        out["stopped"] = decision.stats["stopped"]
+    if "pruned_actions" in stats:  # a branch and bound's root statistics (RTBSS)
+        out["stats"] = _rtbss_stats(stats)
+    if {"lower", "upper", "gap"} <= stats.keys():  # a certified gap (anytime, index)
+        out.update({k: stats[k] for k in ("lower", "upper", "gap")})
+    if "stopped" in stats:
+        out["stopped"] = stats["stopped"]
     _write_files(args, decision)
     if args.json:
         json.dump(out, sys.stdout, indent=2)
@@ -215,15 +232,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
             f"certified: L = {out['lower']:.10f} <= V* <= U = {out['upper']:.10f}, "
             f"gap {out['gap']:.3g} nats{stopped}"
         )
-    if args.planner == "rtbss":
-        stats = out["stats"]
+    if "stats" in out:
         print(
-            f"root bound {stats['root_bound']:.10f} nats; pruned root actions: "
-            + (", ".join(str(a) for a in stats["pruned_actions"]) or "none")
+            f"root bound {out['stats']['root_bound']:.10f} nats; pruned root actions: "
+            + (", ".join(str(a) for a in out["stats"]["pruned_actions"]) or "none")
         )
     if args.tree is not None:
         print(f"tree written to {args.tree}")
-    if args.trace is not None:
+    if getattr(args, "trace", None) is not None:
         print(f"trace plotted to {args.trace}")
     return 0
 
@@ -234,7 +250,7 @@ def _write_files(args: argparse.Namespace, decision: object) -> None:
 
     if args.tree is not None:
         write_graphml(decision.tree, args.tree)
-    if args.trace is not None:
+    if getattr(args, "trace", None) is not None:  # stats["trace"]: (s, L, U, nodes) rows
         from mabsense.fast.search.anytime import plot_trace
 
         plot_trace(
@@ -257,47 +273,22 @@ def _rtbss_stats(stats: dict) -> dict:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``plan`` to the ``mabsense`` parser."""
+    """Add ``plan`` to the ``mabsense`` parser: its own options, then every registered
+    planner's flags (fast/search/registry.py)."""
+    entries = registered_planners()
+    drawing = "/".join(e.name for e in entries if e.needs_rng)
     p = sub.add_parser("plan", help="plan one decision with a fast planner")
     p.add_argument("problem", help="a JSON problem file")
     p.add_argument("--horizon", "-T", type=positive_int, required=True, help="decisions T >= 1")
-    p.add_argument("--planner", choices=PLANNERS, required=True)
     p.add_argument(
-        "--bound",
-        choices=BOUNDS,
-        help=f"upper bound of rtbss, anytime, index (default {DEFAULT_BOUND}, valid; "
-        "occupancy: valid, tightest and slow, rtbss only; pu/pk are the paper's, refused "
-        "by anytime and index)",
+        "--planner",
+        choices=[e.name for e in entries],
+        required=True,
+        help="; ".join(f"{e.name}: {e.summary}" for e in entries).replace("%", "%%"),
     )
-    p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
-    p.add_argument(
-        "--policy", choices=("greedy", "index"), help="anytime: default policy of L (greedy)"
-    )
-    p.add_argument(
-        "--lookahead", type=positive_int, help="index policy: steps of each cell's index (4)"
-    )
-    p.add_argument(
-        "--gap", type=nonnegative_float, help="anytime: stop at U - L <= EPS nats (default 0)"
-    )
-    p.add_argument(
-        "--relative-gap",
-        type=nonnegative_float,
-        metavar="R",
-        help="anytime: stop at U - L <= R * U (0.01: 1%%)",
-    )
-    p.add_argument(
-        "--time-limit", type=positive_float, metavar="S", help="anytime: stop after S seconds"
-    )
-    p.add_argument("--trace", metavar="FILE.png", help="anytime: plot L and U against time")
-    p.add_argument("--seed", type=seed, default=0, help="POMCP seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help=f"seed of {drawing} (default 0)")
     p.add_argument("--tree", metavar="OUT.graphml", help="write the search tree as GraphML")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument(
-        "--max-nodes",
-        type=positive_int,
-        help="exhaustive, rtbss: refuse full belief trees above N nodes (rtbss: its worst "
-        "case; default 1e9); anytime: stop before N belief nodes (default 500000)",
-    )
     p.add_argument(
         "--max-memory",
         type=byte_size,
@@ -305,4 +296,5 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="refuse searches estimated above this memory, e.g. 4G (default: the smaller of 2G "
         "and the available memory)",
     )
-    p.set_defaults(run=cmd_plan)
+    flags = add_planner_options(p, planner_flags())
+    p.set_defaults(run=cmd_plan, planner_flags=flags, max_nodes=None, trace=None)

@@ -42,6 +42,7 @@ from numba import njit
 
 from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch, untouch
 from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
+from mabsense.fast.search.decision import Decision
 from mabsense.fast.search.tree import (
     ACTION,
     ACTION_NODES,
@@ -51,6 +52,7 @@ from mabsense.fast.search.tree import (
     Trace,
     add_node,
     new_trace,
+    record_graph,
 )
 
 if TYPE_CHECKING:
@@ -59,12 +61,12 @@ if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
     from mabsense.fast.model.problem import FactoredProblem
 
-__all__ = ["SearchResult", "run_search", "search"]
+__all__ = ["SearchResult", "decision", "run_search", "search", "tree_decision"]
 
 
 @dataclass(frozen=True)
 class SearchResult:
-    """What a tree search hands to ``fast/search/planners.py``: the root decision and its counts.
+    """What a tree search (exhaustive search, RTBSS) finds: the root decision and its counts.
 
     ``trace`` is the recording run's Trace (None without ``record``); its rows[0]
     and best[0] describe the root.
@@ -186,3 +188,24 @@ def search(
         seconds=seconds,
         trace=rec,
     )
+
+
+def tree_decision(result: SearchResult, stats: dict, tree: bool) -> Decision:
+    """The Decision of a tree search (this module, fast/search/rtbss.py): its result, its
+    root ``stats`` and, with ``tree``, the recorded tree as a networkx graph."""
+    return Decision(
+        action=result.action,
+        value=result.value,
+        q_values=result.q_values,
+        belief_nodes=result.belief_nodes,
+        action_nodes=result.action_nodes,
+        seconds=result.seconds,
+        tree=record_graph(result.trace) if tree else None,
+        stats=stats,
+    )
+
+
+def decision(problem: FactoredProblem, belief: Belief, horizon: int, *, tree: bool) -> Decision:
+    """Exhaustive search's Decision at ``belief`` (``Exhaustive.search``; inputs checked by
+    ``plan``): V* and an optimal action, no stats."""
+    return tree_decision(search(problem, belief, horizon, record=tree), {}, tree)

@@ -57,7 +57,6 @@ cannot do.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -89,7 +88,10 @@ from mabsense.fast.search.arms import (
     check_trees,
     uses_compact_trees,
 )
-from mabsense.fast.search.bounds import BOUND_CODES, WHITTLE_VARIANTS, node_bounds
+from mabsense.fast.search.bound_registry import VALID_BOUNDS, valid_bound_code
+from mabsense.fast.search.bounds import node_bounds
+from mabsense.fast.search.decision import Decision
+from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
 from mabsense.fast.search.tree import (
     ACTION,
     ACTION_NODES,
@@ -107,18 +109,17 @@ from mabsense.reference.value_iteration import check_horizon
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
     from mabsense.fast.model.problem import FactoredProblem, SearchModel
-    from mabsense.fast.search.planners import Decision
 
 __all__ = [
     "BISECTIONS",
     "MAX_LOOKAHEAD",
     "VALID_BOUNDS",
-    "Index",
     "IndexState",
     "index_action",
     "index_value",
     "new_index_state",
     "root_upper_bound",
+    "search",
     "whittle_index",
 ]
 
@@ -128,23 +129,6 @@ LAMBDA_LO, LAMBDA_HI = -0.75, 0.75
 BISECTIONS = 32
 #: Largest lookahead H (a cell's tree has up to (3^H - 1) / 2 nodes: 265720 at H = 12).
 MAX_LOOKAHEAD = 12
-#: Bound names that are valid upper bounds on V* (codes of fast/search/bounds.py) and
-#: that a certificate here may use: the Lagrangian bounds.  The occupancy bound is valid
-#: too, but its U(b, a) at three or more decisions left lives in RTBSS's occupancy layers
-#: (fast/search/occupancy.py); ``node_bounds`` leaves +inf there, which would never close
-#: a gap, so the anytime planner and the index policy refuse it (README, "Occupancy
-#: bound": RTBSS with it measured slower than with whittle-k).
-VALID_BOUNDS = ("whittle-k", "whittle")
-
-
-def valid_bound_code(name: object) -> int:
-    """The kernel code of a valid bound name; ValueError naming the valid ones otherwise."""
-    if not isinstance(name, str) or name not in VALID_BOUNDS:
-        raise ValueError(
-            f"bound: expected a valid upper bound, one of {list(VALID_BOUNDS)}, got {name!r} "
-            "(pu and pk are the paper's greedy bounds, which can be below V*)"
-        )
-    return BOUND_CODES[name]
 
 
 def check_lookahead(lookahead: object) -> int:
@@ -380,8 +364,8 @@ def policy_value(b: LazyBelief, ix: IndexState, tr: Trace, x: int, d: int, me: i
 
 
 @njit(cache=True)
-def _root_bounds(code: int, b: LazyBelief, ws: WhittleState, x: int, row: np.ndarray) -> float:
-    """max_a U(b, a) at the root (depth 0) of b in cell x, U of the bound code
+def _root_bounds(sb: SearchBounds, b: LazyBelief, x: int, row: np.ndarray) -> float:
+    """max_a U(b, a) at the root (depth 0) of b in cell x, U of the bound bundle ``sb``
     (fast/search/bounds.py ``node_bounds``); row[0..2] get s, R and U of A(x)."""
     n = b.n_actions[x]
     for j in range(n):
@@ -389,7 +373,7 @@ def _root_bounds(code: int, b: LazyBelief, ws: WhittleState, x: int, row: np.nda
         if not found:
             s, r = fill_memo(b, b.actions[x, j], 0)
         row[0, j], row[1, j] = s, r
-    node_bounds(code, False, b, ws, x, 0, row)
+    node_bounds(sb, b, x, 0, row)
     best = -np.inf
     for j in range(n):
         best = max(best, row[2, j])
@@ -457,8 +441,9 @@ def root_upper_bound(
         arms = arm_state(problem, belief, horizon)
         upper = float(_root_arm_bounds(b, ws, arms, belief.x, row))
     else:
-        ws = search_state(problem, belief, horizon, WHITTLE_VARIANTS.get(code))
-        upper = float(_root_bounds(code, b, ws, belief.x, row))
+        upper = float(
+            _root_bounds(search_bounds(problem, belief, horizon, code, False), b, belief.x, row)
+        )
     actions = problem.action_set(belief.x)
     return upper, {a: float(row[2, j]) for j, a in enumerate(actions)}
 
@@ -497,72 +482,52 @@ def index_value(
     return float(policy_value(b, ix, tr, belief.x, 0, -1))
 
 
-@dataclass(frozen=True)
-class Index:
-    """The Lagrangian index policy with a certified gap (module docstring).
-
-    Attributes:
-        lookahead: H, default 4 (1..12): a cell's index is computed over min(t, H) steps of
-            its single-cell problem; 1 is the greedy policy.
-        bound: the valid upper bound of the certificate, default ``"whittle-k"`` (a name of
-            :data:`VALID_BOUNDS`).
-        trees: where ``whittle-k`` is computed, default ``"auto"`` (as ``Anytime.trees``).
-    """
-
-    lookahead: int = 4
-    bound: str = "whittle-k"
-    trees: str = "auto"
-
-    def __post_init__(self) -> None:
-        check_lookahead(self.lookahead)
-        valid_bound_code(self.bound)
-        check_trees(self.trees, self.bound)
-
-    @property
-    def _warm_extra(self) -> tuple[Index, ...]:
-        """Settings whose kernels ``warm_up`` also compiles (the compact trees)."""
-        if self.bound == "whittle-k" and self.trees == "auto":
-            return (replace(self, trees="compact"),)
-        return ()
-
-    def _search(
-        self, problem: FactoredProblem, belief: Belief, horizon: int, rng: object, tree: bool
-    ) -> Decision:
-        from mabsense.fast.search.planners import Decision
-
-        start = time.perf_counter()
-        b, ix = _index_setup(problem, belief, horizon, self.lookahead)
-        width = problem.actions.shape[1]
-        tr = new_trace(horizon, width)
-        tr.counts[BELIEF_NODES] = 1
-        value = float(policy_value(b, ix, tr, belief.x, 0, -1))
-        action = problem.action_set(belief.x)[int(index_choice(b, ix, belief.x, 0))]
-        policy_seconds = time.perf_counter() - start
-        upper, action_bounds = root_upper_bound(problem, belief, horizon, self.bound, self.trees)
-        seconds = time.perf_counter() - start
-        graph = None
-        if tree:
-            rec = new_trace(horizon, width, int(tr.counts[: PRUNED_NODES + 1].sum()) + 1)
-            rec.counts[BELIEF_NODES] = 1
-            me = add_node(rec, BELIEF, -1, 0, belief.x, -1, 1.0)
-            b2, ix2 = _index_setup(problem, belief, horizon, self.lookahead)
-            _set_value(rec, me, float(policy_value(b2, ix2, rec, belief.x, 0, me)), upper)
-            graph = record_graph(rec)
-        return Decision(
-            action=action,
-            value=value,
-            q_values={action: value},
-            belief_nodes=int(tr.counts[BELIEF_NODES]),
-            action_nodes=int(tr.counts[ACTION_NODES]),
-            seconds=seconds,
-            tree=graph,
-            stats={
-                "lower": value,
-                "upper": upper,
-                "gap": upper - value,
-                "upper_bounds": action_bounds,
-                "root_bound": upper,
-                "policy_seconds": policy_seconds,
-                "indices_computed": int(_indices_computed(ix)),
-            },
-        )
+def search(
+    problem: FactoredProblem,
+    belief: Belief,
+    horizon: int,
+    *,
+    lookahead: int,
+    bound: str,
+    trees: str,
+    tree: bool,
+) -> Decision:
+    """The index policy's Decision at ``belief`` (``Index.search``, whose fields these are;
+    inputs checked by ``plan``): the policy's action and exact value V^{pi_I}_T(b), and its
+    certified gap to the bound ``bound`` (module docstring)."""
+    start = time.perf_counter()
+    b, ix = _index_setup(problem, belief, horizon, lookahead)
+    width = problem.actions.shape[1]
+    tr = new_trace(horizon, width)
+    tr.counts[BELIEF_NODES] = 1
+    value = float(policy_value(b, ix, tr, belief.x, 0, -1))
+    action = problem.action_set(belief.x)[int(index_choice(b, ix, belief.x, 0))]
+    policy_seconds = time.perf_counter() - start
+    upper, action_bounds = root_upper_bound(problem, belief, horizon, bound, trees)
+    seconds = time.perf_counter() - start
+    graph = None
+    if tree:
+        rec = new_trace(horizon, width, int(tr.counts[: PRUNED_NODES + 1].sum()) + 1)
+        rec.counts[BELIEF_NODES] = 1
+        me = add_node(rec, BELIEF, -1, 0, belief.x, -1, 1.0)
+        b2, ix2 = _index_setup(problem, belief, horizon, lookahead)
+        _set_value(rec, me, float(policy_value(b2, ix2, rec, belief.x, 0, me)), upper)
+        graph = record_graph(rec)
+    return Decision(
+        action=action,
+        value=value,
+        q_values={action: value},
+        belief_nodes=int(tr.counts[BELIEF_NODES]),
+        action_nodes=int(tr.counts[ACTION_NODES]),
+        seconds=seconds,
+        tree=graph,
+        stats={
+            "lower": value,
+            "upper": upper,
+            "gap": upper - value,
+            "upper_bounds": action_bounds,
+            "root_bound": upper,
+            "policy_seconds": policy_seconds,
+            "indices_computed": int(_indices_computed(ix)),
+        },
+    )

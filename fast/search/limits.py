@@ -32,6 +32,13 @@ margin of 20 (measured with a one-cell problem whose observations are certain).
 RTBSS can search the whole tree in the worst case, so it is refused, like
 exhaustive search, when the full tree exceeds ``max_nodes``.  Checked by
 tests/test_faults_limits.py.
+
+Each planner's check is its registry entry's ``size_check`` (fast/search/registry.py):
+:func:`exhaustive_size`, :func:`rtbss_size`, :func:`pomcp_size`, :func:`anytime_size`,
+:func:`index_size` here, a plugin's own elsewhere; :func:`check_search` and
+:func:`search_memory` call it, so no planner is named outside its own check.  RTBSS's
+bound-specific part (the Lagrangian arm trees) follows the bound's record
+(fast/search/bound_registry.py, ``Bound.whittle``).
 """
 
 from __future__ import annotations
@@ -40,6 +47,9 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from mabsense.fast.search.bound_registry import bound_named
+from mabsense.fast.search.registry import SearchSize, entry_for
+from mabsense.fast.search.whittle import MAX_TREE_NODES
 from mabsense.reference.limits import (
     LimitError,
     belief_tree_size,
@@ -51,14 +61,20 @@ from mabsense.reference.limits import (
 
 if TYPE_CHECKING:
     from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.planners import Planner
+    from mabsense.fast.search.registry import Planner
+    from mabsense.fast.search.settings import POMCP, RTBSS, Anytime, Exhaustive, Index
 
 __all__ = [
     "MAX_DEPTH",
     "TREE_NODE_BYTES",
     "SearchMemory",
+    "anytime_size",
     "check_search",
     "check_tree",
+    "exhaustive_size",
+    "index_size",
+    "pomcp_size",
+    "rtbss_size",
     "search_memory",
 ]
 
@@ -68,7 +84,7 @@ MAX_DEPTH = 1000
 TREE_NODE_BYTES = 3000
 #: fast/search/pomcp.py: simulations per numba call.
 POMCP_BATCH = 4096
-#: fast/search/whittle.py: bytes per arm-tree node, and the node limit.
+#: fast/search/whittle.py: bytes per arm-tree node, and the cache slots.
 WHITTLE_NODE_BYTES = 113
 WHITTLE_CACHE_SLOTS = 64
 #: The field a memory refusal names: the input that sets the largest part.
@@ -105,63 +121,111 @@ def _whittle_nodes_log10(m: int, horizon: int) -> float:
     return math.log10(m / 2) + horizon * math.log10(3)
 
 
-def search_memory(
-    problem: FactoredProblem,
-    settings: Planner,
-    horizon: int,
-    *,
-    tree: bool = False,
-    tree_nodes: int = 0,
-) -> SearchMemory:
-    """The estimated bytes of ``plan(settings, problem, ..., horizon)`` by part.
-
-    ``tree_nodes``: belief nodes of the full tree (for ``--tree`` with exhaustive
-    search or RTBSS).  Arithmetic on Python ints or floats only (no allocation).
-    """
-    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime
-
+def _model_parts(problem: FactoredProblem, horizon: int) -> dict[str, int]:
+    """The search model of one horizon and the lazy belief (module docstring)."""
     m, width, n = problem.cells, problem.actions.shape[1], horizon + 1
-    parts = {
+    return {
         "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n + 8 * m * width + 24 * m,
         "belief": 48 * m * n + 80 * n,
     }
-    if isinstance(settings, RTBSS):
-        parts["Whittle state"] = 8 * m * m + 64 * m * n
-        if settings.bound in ("whittle", "whittle-k"):
-            if _whittle_nodes_log10(m, horizon) > 15:
-                parts["Whittle arm trees"] = 10**18  # far above any machine; refused
-            else:
-                nodes = m * (3**horizon - 1) // 2 + 1
-                caches = 32 * WHITTLE_CACHE_SLOTS * (m * horizon + (m + 1) * n + horizon * n)
-                parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * nodes + caches
-    if isinstance(settings, Anytime):
-        # AnytimeTree (fast/search/anytime.py): 11 scalars and 6 values per action per
-        # node, for tree_nodes <= settings.max_nodes nodes; doubling keeps the old copy.
-        parts["anytime tree"] = 2 * tree_nodes * (88 + 48 * width)
-        if tree:
-            parts["--tree"] = tree_nodes * (width + 1) * TREE_NODE_BYTES
-    if isinstance(settings, POMCP):
-        sims = settings.simulations
-        parts["POMCP tree"] = (sims + 1) * (48 + 48 * width) + 64
-        parts["random numbers"] = min(sims, POMCP_BATCH) * 2 * horizon * 8
-        if tree:
-            parts["--tree"] = (sims + 1) * (width + 1) * TREE_NODE_BYTES
-    elif tree and not isinstance(settings, RTBSS | Anytime):
-        parts["--tree"] = 2 * tree_nodes * TREE_NODE_BYTES
-    return SearchMemory(parts)
 
 
-def check_tree(nodes: int, max_memory: int | None = None) -> None:
-    """Refuse a ``--tree`` export of ``nodes`` nodes above the memory limit (RTBSS: the
-    nodes counted by a first search, before the recording one)."""
-    need = nodes * TREE_NODE_BYTES
-    limit, stated = memory_limit(max_memory)
-    if need > limit:
+def _check_depth(name: str, horizon: int) -> None:
+    if horizon > MAX_DEPTH:
         raise LimitError(
-            "tree",
-            f"the tree has {format_count(nodes)} nodes, about {format_bytes(need)} as a graph "
-            f"and GraphML; {stated}",
+            "horizon",
+            f"{name} recurses once per step and is limited to T <= {MAX_DEPTH} (the "
+            f"stack of the process), got T={format_count(horizon)}; use --planner pomcp",
         )
+
+
+def _full_tree(
+    problem: FactoredProblem, horizon: int, max_nodes: int | None, name: str, worst: str
+) -> int | None:
+    """The full belief tree's nodes (saturated above ``max_nodes``), refused above it."""
+    if max_nodes is None:
+        return None
+    _check_depth(name, horizon)
+    nodes = belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap=max_nodes)
+    if nodes > max_nodes:
+        estimate = describe_tree(problem.x0, problem.action_set, 2, horizon, nodes, max_nodes)
+        raise LimitError(
+            "horizon",
+            f"{estimate} belief nodes for {name}{worst} at T={horizon} (limit "
+            f"{format_count(max_nodes)}; raise it with --max-nodes, or use pomcp)",
+        )
+    return nodes
+
+
+def exhaustive_size(
+    problem: FactoredProblem,
+    settings: Exhaustive,
+    horizon: int,
+    *,
+    max_nodes: int | None,
+    tree: bool,
+    tree_nodes: int = 0,
+) -> SearchSize:
+    """Exhaustive search: the recursion's depth, the full tree against ``max_nodes`` (None:
+    the estimate alone), the model, and a ``--tree`` export of twice its belief nodes."""
+    nodes = _full_tree(problem, horizon, max_nodes, "exhaustive search", "")
+    parts = _model_parts(problem, horizon)
+    if tree:
+        parts["--tree"] = 2 * (tree_nodes or nodes or 0) * TREE_NODE_BYTES
+    return SearchSize(nodes, parts)
+
+
+def rtbss_size(
+    problem: FactoredProblem,
+    settings: RTBSS,
+    horizon: int,
+    *,
+    max_nodes: int | None,
+    tree: bool,
+    tree_nodes: int = 0,
+) -> SearchSize:
+    """RTBSS: as exhaustive search (its worst case), the Whittle state, and the bound's
+    per-search state (fast/search/bound_registry.py: the arm trees of a Lagrangian
+    bound, at most MAX_TREE_NODES); its ``--tree`` export is sized by a first search."""
+    nodes = _full_tree(problem, horizon, max_nodes, "RTBSS", " in the worst case")
+    m, n = problem.cells, horizon + 1
+    parts = _model_parts(problem, horizon)
+    parts["Whittle state"] = 8 * m * m + 64 * m * n
+    if bound_named(settings.bound).whittle is not None:
+        log_nodes = _whittle_nodes_log10(m, horizon)
+        if max_nodes is not None and log_nodes > math.log10(MAX_TREE_NODES):
+            raise LimitError(
+                "horizon",
+                f"the Lagrangian bound's arm trees of {m} cells at T={horizon} "
+                f"have about 10^{log_nodes:.3g} nodes (at most {MAX_TREE_NODES}, growing as "
+                "3^T per cell); use --bound pu, pk or none",
+            )
+        if log_nodes > 15:
+            parts["Whittle arm trees"] = 10**18  # far above any machine; refused
+        else:
+            trees = m * (3**horizon - 1) // 2 + 1
+            caches = 32 * WHITTLE_CACHE_SLOTS * (m * horizon + (m + 1) * n + horizon * n)
+            parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * trees + caches
+    return SearchSize(nodes, parts, tree_sized=not tree)
+
+
+def pomcp_size(
+    problem: FactoredProblem,
+    settings: POMCP,
+    horizon: int,
+    *,
+    max_nodes: int | None,
+    tree: bool,
+    tree_nodes: int = 0,
+) -> SearchSize:
+    """POMCP: the model, its tree of n + 1 belief nodes and one batch of uniforms."""
+    width, sims = problem.actions.shape[1], settings.simulations
+    parts = _model_parts(problem, horizon)
+    parts["POMCP tree"] = (sims + 1) * (48 + 48 * width) + 64
+    parts["random numbers"] = min(sims, POMCP_BATCH) * 2 * horizon * 8
+    if tree:
+        parts["--tree"] = (sims + 1) * (width + 1) * TREE_NODE_BYTES
+    return SearchSize(None, parts)
 
 
 #: The anytime planner's lower bound and the index policy evaluate a policy's exact
@@ -170,10 +234,9 @@ def check_tree(nodes: int, max_memory: int | None = None) -> None:
 MAX_POLICY_NODES = 10**8
 
 
-def _check_policy_tree(settings: Planner, horizon: int) -> None:
+def _check_policy_tree(name: str, horizon: int) -> None:
     """Refuse the anytime planner and the index policy where one policy evaluation
     (its observation tree: 2^T - 1 nodes at the root) or the recursion is too deep."""
-    name = type(settings).__name__.lower()
     if horizon > MAX_DEPTH:
         raise LimitError(
             "horizon",
@@ -189,6 +252,82 @@ def _check_policy_tree(settings: Planner, horizon: int) -> None:
         )
 
 
+def anytime_size(
+    problem: FactoredProblem,
+    settings: Anytime,
+    horizon: int,
+    *,
+    max_nodes: int | None,
+    tree: bool,
+    tree_nodes: int = 0,
+) -> SearchSize:
+    """The anytime planner: its policy evaluation, and its tree of at most
+    ``settings.max_nodes`` and at most the full tree's belief nodes."""
+    nodes = None
+    if max_nodes is not None:
+        _check_policy_tree("anytime", horizon)
+        full = belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap=max_nodes)
+        nodes = min(settings.max_nodes, full)
+    size = tree_nodes or nodes or 0
+    width = problem.actions.shape[1]
+    parts = _model_parts(problem, horizon)
+    # AnytimeTree (fast/search/anytime.py): 11 scalars and 6 values per action per
+    # node, for tree_nodes <= settings.max_nodes nodes; doubling keeps the old copy.
+    parts["anytime tree"] = 2 * size * (88 + 48 * width)
+    if tree:
+        parts["--tree"] = size * (width + 1) * TREE_NODE_BYTES
+    return SearchSize(nodes, parts)
+
+
+def index_size(
+    problem: FactoredProblem,
+    settings: Index,
+    horizon: int,
+    *,
+    max_nodes: int | None,
+    tree: bool,
+    tree_nodes: int = 0,
+) -> SearchSize:
+    """The index policy: its policy evaluation and the model."""
+    if max_nodes is not None:
+        _check_policy_tree("index", horizon)
+    return SearchSize(None, _model_parts(problem, horizon))
+
+
+def search_memory(
+    problem: FactoredProblem,
+    settings: Planner,
+    horizon: int,
+    *,
+    tree: bool = False,
+    tree_nodes: int = 0,
+) -> SearchMemory:
+    """The estimated bytes of ``plan(settings, problem, ..., horizon)`` by part (the
+    planner's size check, fast/search/registry.py; none: no estimate).
+
+    ``tree_nodes``: belief nodes of the full tree (for ``--tree`` with exhaustive
+    search or RTBSS).  Arithmetic on Python ints or floats only (no allocation).
+    """
+    check = entry_for(settings).size_check
+    if check is None:
+        return SearchMemory({})
+    size = check(problem, settings, horizon, max_nodes=None, tree=tree, tree_nodes=tree_nodes)
+    return SearchMemory(dict(size.parts))
+
+
+def check_tree(nodes: int, max_memory: int | None = None) -> None:
+    """Refuse a ``--tree`` export of ``nodes`` nodes above the memory limit (RTBSS: the
+    nodes counted by a first search, before the recording one)."""
+    need = nodes * TREE_NODE_BYTES
+    limit, stated = memory_limit(max_memory)
+    if need > limit:
+        raise LimitError(
+            "tree",
+            f"the tree has {format_count(nodes)} nodes, about {format_bytes(need)} as a graph "
+            f"and GraphML; {stated}",
+        )
+
+
 def check_search(
     problem: FactoredProblem,
     settings: Planner,
@@ -197,58 +336,29 @@ def check_search(
     max_nodes: int,
     max_memory: int | None = None,
     tree: bool = False,
-) -> int | None:
+) -> SearchSize:
     """Refuse, before any allocation, a search too large for this machine or the limits.
 
-    Checks: the depth of the recursive searches (MAX_DEPTH), the full tree of
-    exhaustive search and RTBSS (``max_nodes``; RTBSS's worst case), the Whittle
-    arm trees (MAX_TREE_NODES), and the memory of :func:`search_memory` against
-    ``max_memory`` (default: ``reference.limits.memory_limit``).  Raises
-    :class:`~mabsense.reference.limits.LimitError`; returns the full tree's node
-    count (saturated above ``max_nodes``) for exhaustive search and RTBSS, the anytime
-    tree's largest size, else None.
+    The planner's size check (its registry entry's ``size_check``) refuses what its
+    search cannot do (the built-ins: the depth of the recursive searches, MAX_DEPTH; the
+    full tree of exhaustive search and RTBSS against ``max_nodes``, RTBSS's worst case;
+    the Whittle arm trees, MAX_TREE_NODES; the anytime planner's and the index policy's
+    policy evaluation) and estimates its memory, checked here against ``max_memory``
+    (default: ``reference.limits.memory_limit``).  Raises
+    :class:`~mabsense.reference.limits.LimitError`; returns the :class:`SearchSize` (its
+    ``nodes``: the full tree's count, saturated above ``max_nodes``, for exhaustive search
+    and RTBSS, the anytime tree's largest size, else None).
     """
-    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Index
-    from mabsense.fast.search.whittle import MAX_TREE_NODES
-
-    nodes = None
-    if isinstance(settings, Anytime | Index):
-        _check_policy_tree(settings, horizon)
-        if isinstance(settings, Anytime):  # its tree: at most max_nodes, at most the full tree
-            full = belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap=max_nodes)
-            nodes = min(settings.max_nodes, full)
-    elif not isinstance(settings, POMCP):
-        name = "RTBSS" if isinstance(settings, RTBSS) else "exhaustive search"
-        if horizon > MAX_DEPTH:
-            raise LimitError(
-                "horizon",
-                f"{name} recurses once per step and is limited to T <= {MAX_DEPTH} (the "
-                f"stack of the process), got T={format_count(horizon)}; use --planner pomcp",
-            )
-        nodes = belief_tree_size(problem.x0, problem.action_set, 2, horizon, cap=max_nodes)
-        if nodes > max_nodes:
-            estimate = describe_tree(problem.x0, problem.action_set, 2, horizon, nodes, max_nodes)
-            worst = " in the worst case" if isinstance(settings, RTBSS) else ""
-            raise LimitError(
-                "horizon",
-                f"{estimate} belief nodes for {name}{worst} at T={horizon} (limit "
-                f"{format_count(max_nodes)}; raise it with --max-nodes, or use pomcp)",
-            )
-    if isinstance(settings, RTBSS) and settings.bound in ("whittle", "whittle-k"):
-        log_nodes = _whittle_nodes_log10(problem.cells, horizon)
-        if log_nodes > math.log10(MAX_TREE_NODES):
-            raise LimitError(
-                "horizon",
-                f"the Lagrangian bound's arm trees of {problem.cells} cells at T={horizon} "
-                f"have about 10^{log_nodes:.3g} nodes (at most {MAX_TREE_NODES}, growing as "
-                "3^T per cell); use --bound pu, pk or none",
-            )
-    memory = search_memory(problem, settings, horizon, tree=tree, tree_nodes=nodes or 0)
+    check = entry_for(settings).size_check
+    if check is None:
+        return SearchSize()
+    size = check(problem, settings, horizon, max_nodes=max_nodes, tree=tree)
+    memory = SearchMemory(dict(size.parts))
     limit, stated = memory_limit(max_memory)
-    if memory.total > limit:
+    if memory.parts and memory.total > limit:
         raise LimitError(
-            PART_FIELDS[max(memory.parts, key=memory.parts.__getitem__)],
+            PART_FIELDS.get(max(memory.parts, key=memory.parts.__getitem__), "horizon"),
             f"about {format_bytes(memory.total)} for {problem.cells} cells at T={horizon} "
             f"(largest: {memory.largest()}); {stated}",
         )
-    return nodes
+    return size

@@ -42,6 +42,7 @@ belief nodes = the tree's nodes, action nodes = those visited at least once.
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING, NamedTuple
 
 import networkx as nx
@@ -50,12 +51,13 @@ from numba import njit
 
 from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch
 from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup, root_belief
+from mabsense.fast.search.decision import Decision
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
     from mabsense.fast.model.problem import FactoredProblem
 
-__all__ = ["SearchTree", "search", "tree_graph"]
+__all__ = ["SearchTree", "decision", "search", "tree_graph"]
 
 #: Simulations per numba call (the random stream does not depend on it).
 BATCH = 4096
@@ -298,3 +300,39 @@ def tree_graph(tree: SearchTree, problem: FactoredProblem) -> nx.DiGraph:
         if values:
             g.nodes[k]["value"] = max(values)
     return g
+
+
+def decision(
+    problem: FactoredProblem,
+    belief: Belief,
+    horizon: int,
+    *,
+    simulations: int,
+    exploration: float,
+    rollout: str,
+    rng: np.random.Generator,
+    tree: bool,
+) -> Decision:
+    """POMCP's Decision at ``belief`` (``POMCP.search``; inputs checked by ``plan``): the
+    recommended root action and its mean return; ``rollout`` "random" or "greedy"."""
+    start = time.perf_counter()
+    searched = search(
+        problem, belief, horizon, simulations, float(exploration), rollout == "greedy", rng
+    )
+    seconds = time.perf_counter() - start
+    stats = root_statistics(searched, problem.action_set(belief.x))
+    action = recommend(stats)
+    return Decision(
+        action=action,
+        value=stats[action][1],
+        q_values={a: q for a, (_, q) in stats.items()},
+        belief_nodes=int(searched.size[0]),
+        action_nodes=action_nodes(searched),
+        seconds=seconds,
+        tree=tree_graph(searched, problem) if tree else None,
+        stats={
+            "simulations": simulations,
+            "simulations_per_second": simulations / seconds,
+            "visits": {a: n for a, (n, _) in stats.items()},
+        },
+    )

@@ -67,32 +67,31 @@ from numba import njit
 
 from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch, untouch
 from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup
-from mabsense.fast.search.bounds import (
-    BOUND_CODES,
+from mabsense.fast.search.bound_registry import (
     BOUND_NONE,
     BOUND_OCCUPANCY,
     BOUND_WHITTLE,
     BOUND_WHITTLE_K,
-    WHITTLE_VARIANTS,
-    greedy_index,
-    node_bounds,
+    bound_by_code,
+    bound_code,
 )
-from mabsense.fast.search.exhaustive import SearchResult, run_search
+from mabsense.fast.search.bounds import greedy_index, node_bounds
+from mabsense.fast.search.decision import Decision
+from mabsense.fast.search.exhaustive import SearchResult, run_search, tree_decision
 from mabsense.fast.search.occupancy import (
     FULL_BUDGET,
     RESOLVE_BUDGET,
     RESOLVE_MIN_H,
-    OccupancyState,
     occupancy_down,
     occupancy_pop,
     occupancy_push,
     occupancy_root,
     occupancy_row,
-    occupancy_state,
     occupancy_statistics,
     occupancy_top,
     occupancy_up,
 )
+from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
 from mabsense.fast.search.tree import (
     ACTION,
     ACTION_NODES,
@@ -103,13 +102,13 @@ from mabsense.fast.search.tree import (
     Trace,
     add_node,
 )
-from mabsense.fast.search.whittle import WhittleState, restore_cell, search_state, sense_cell
+from mabsense.fast.search.whittle import restore_cell, sense_cell
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
     from mabsense.fast.model.problem import FactoredProblem
 
-__all__ = ["search"]
+__all__ = ["decision", "search"]
 
 #: Rows of Trace.rows[d]: s, R, U(b, a), searched Q; row 4 holds L(b) in column 0.
 S_ROW, R_ROW, U_ROW, Q_ROW, L_ROW = 0, 1, 2, 3, 4
@@ -171,25 +170,17 @@ def _prune(b: LazyBelief, tr: Trace, x: int, d: int, k: int, me: int) -> None:
 
 
 @njit(cache=True)
-def _expand(
-    b: LazyBelief,
-    tr: Trace,
-    x: int,
-    d: int,
-    code: int,
-    lower: bool,
-    ws: WhittleState,
-    os: OccupancyState,
-    me: int,
-) -> float:
+def _expand(b: LazyBelief, tr: Trace, x: int, d: int, sb: SearchBounds, me: int) -> float:
     """L_T(b) at a lazy belief of depth d in cell x, h = T - d >= 1 (module docstring).
 
     Leaves s, R, U and the searched Q (NaN if not expanded) of each action in
     tr.rows[d], L(b) in tr.rows[d, 4, 0] and the chosen index in tr.best[d].
-    Fields are read where they are used (fast/model/belief.py, performance notes).
-    With a Whittle bound, ``ws`` follows every touch (``sense_cell``); with the
-    occupancy bound, ``os`` does (``occupancy_down``).
+    ``sb`` is the search's bound bundle (fast/search/search_bounds.py).  Fields are read
+    where they are used (fast/model/belief.py, performance notes).  With a Whittle
+    bound, ``sb.whittle`` follows every touch (``sense_cell``); with the occupancy bound,
+    ``sb.occupancy`` does (``occupancy_down``).
     """
+    code, lower = sb.code, sb.lower
     h, n = b.horizon - d, b.n_actions[x]
     for j in range(n):
         a = b.actions[x, j]
@@ -197,10 +188,10 @@ def _expand(
         if not found:
             s, r = fill_memo(b, a, d)
         tr.rows[d, S_ROW, j], tr.rows[d, R_ROW, j], tr.rows[d, Q_ROW, j] = s, r, np.nan
-    value = node_bounds(code, lower, b, ws, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
+    value = node_bounds(sb, b, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
     occupied = code == BOUND_OCCUPANCY
     if occupied and h >= 3:
-        occupancy_row(os, x, d, tr.rows[d], n)
+        occupancy_row(sb.occupancy, x, d, tr.rows[d], n)
     _count_bad_bounds(tr, d, n, code, lower, value)
     arg = greedy_index(tr.rows[d, R_ROW], n) if lower else -1
     tr.rows[d, L_ROW, 0] = value
@@ -213,10 +204,10 @@ def _expand(
     for k in range(n):
         j = tr.order[d, k]
         resolve = occupied and k >= 1 and h >= RESOLVE_MIN_H and not pushed
-        if resolve and tr.rows[d, U_ROW, j] > value and occupancy_top(os) < d:
-            pushed = occupancy_push(os, b, x, d, RESOLVE_BUDGET)  # this node's own layer
+        if resolve and tr.rows[d, U_ROW, j] > value and occupancy_top(sb.occupancy) < d:
+            pushed = occupancy_push(sb.occupancy, b, x, d, RESOLVE_BUDGET)  # its own layer
             if pushed:
-                occupancy_row(os, x, d, tr.rows[d], n)
+                occupancy_row(sb.occupancy, x, d, tr.rows[d], n)
                 _resort(tr.rows[d, U_ROW], tr.order[d], k, n)
                 j = tr.order[d, k]
         if not tr.rows[d, U_ROW, j] > value:  # U sorted: later actions have U <= L_T(b) too
@@ -235,14 +226,14 @@ def _expand(
                 below = 0.0
                 if h > 1:
                     old = touch(b, a, posterior(b, s, z, eta), d + 1)
-                    saved = sense_cell(ws, a, d, z) if whittle else 0
+                    saved = sense_cell(sb.whittle, a, d, z) if whittle else 0
                     if occupied:
-                        occupancy_down(os, x, j, a, z, d)
-                    below = _expand(b, tr, a, d + 1, code, lower, ws, os, child)
+                        occupancy_down(sb.occupancy, x, j, a, z, d)
+                    below = _expand(b, tr, a, d + 1, sb, child)
                     if occupied:
-                        occupancy_up(os, d)
+                        occupancy_up(sb.occupancy, d)
                     if whittle:
-                        restore_cell(ws, a, saved)
+                        restore_cell(sb.whittle, a, saved)
                     untouch(b, a, old)
                     future += eta * below
                 if tr.on:
@@ -255,7 +246,7 @@ def _expand(
         if q > value + TIE_TOLERANCE:
             value, arg = q, j
     if pushed:
-        occupancy_pop(os)
+        occupancy_pop(sb.occupancy)
     tr.best[d] = arg
     return value
 
@@ -279,19 +270,19 @@ def search(
     ``occupancy`` {``root_dual``: D at the root's layer (None below three decisions),
     ``layers``: layers solved below the root, ``evaluations``: of D_tau, in all}.
     """
-    variant = WHITTLE_VARIANTS.get(code)
-    occupied = code == BOUND_OCCUPANCY
-    os = occupancy_state(problem, horizon)  # allocated once per problem and horizon
+    occupied = bound_by_code(code).occupancy
+    bundle: list[SearchBounds] = []  # the search's, for the occupancy statistics
 
     def kernel(b: LazyBelief, t: Trace, me: int) -> float:
-        ws = search_state(problem, belief, horizon, variant)  # timed with the search
+        sb = search_bounds(problem, belief, horizon, code, lower)  # timed with the search
+        bundle.append(sb)
         if occupied:  # entered from Python: the recursive kernel keeps one signature
-            occupancy_root(os, b, belief.x, FULL_BUDGET)
-        return _expand(b, t, belief.x, 0, code, lower, ws, os, me)
+            occupancy_root(sb.occupancy, b, belief.x, FULL_BUDGET)
+        return _expand(b, t, belief.x, 0, sb, me)
 
     value, tr, rec, seconds = run_search(problem, belief, horizon, record, kernel)
     if tr.counts[BAD_BOUNDS]:
-        name = next(k for k, v in BOUND_CODES.items() if v == code)
+        name = bound_by_code(code).name
         raise FloatingPointError(
             f"RTBSS: {int(tr.counts[BAD_BOUNDS])} bounds were NaN or infinite (bound={name!r}, "
             f"belief {belief!r}); a decision cut on them would be arbitrary"
@@ -312,7 +303,7 @@ def search(
         "pruned_nodes": int(counts[PRUNED_NODES]),
     }
     if occupied:
-        root_dual, layers, evaluations = occupancy_statistics(os)
+        root_dual, layers, evaluations = occupancy_statistics(bundle[-1].occupancy)
         stats["occupancy"] = {
             "root_dual": None if np.isnan(root_dual) else float(root_dual),
             "layers": int(layers),
@@ -329,3 +320,13 @@ def search(
         trace=rec,
     )
     return result, stats
+
+
+def decision(
+    problem: FactoredProblem, belief: Belief, horizon: int, *, bound: str, lower: str, tree: bool
+) -> Decision:
+    """RTBSS's Decision at ``belief`` (``RTBSS.search``; inputs checked by ``plan``) with the
+    bound named ``bound`` and the lower bound ``lower`` ("greedy" or "none"); the root stats
+    of :func:`search`."""
+    result, stats = search(problem, belief, horizon, bound_code(bound), lower == "greedy", tree)
+    return tree_decision(result, stats, tree)

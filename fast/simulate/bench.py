@@ -28,7 +28,8 @@ import numpy as np
 
 from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.problem import FactoredProblem
-from mabsense.fast.simulate.baselines import Random, decide
+from mabsense.fast.search.baselines import Random
+from mabsense.fast.search.planners import plan
 from mabsense.fast.simulate.loop import Trajectory, _belief, simulate, streams
 
 __all__ = ["TARGET_US", "bench_loop"]
@@ -44,7 +45,7 @@ def _replay_cpu(problem: FactoredProblem, trajectory: Trajectory, seed: int) -> 
     points = [_belief(int(x), b) for x, b in zip(trajectory.x, beliefs, strict=True)]
     start = time.process_time()
     for b in points:
-        decide(trajectory.settings, problem, b, trajectory.horizon, planner_rng)
+        plan(trajectory.settings, problem, b, trajectory.horizon, rng=planner_rng)
     return time.process_time() - start
 
 

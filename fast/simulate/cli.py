@@ -10,6 +10,10 @@ that does not parse) prints one line and exits with code 2 with the stored
 episodes untouched.  Episodes go to ``RESULTS/simulate.sqlite`` as they finish
 (module ``episodes``); a rerun of the same command computes only the missing ones.
 Ctrl-C stops the run and keeps what is stored (exit code 130).
+
+``--planner`` and ``--compare`` take every registered planner (fast/search/registry.py)
+and each planner's settings flag is an option here, built as ``mabsense plan`` builds
+its own (fast/search/cli.py); a flag is refused when no simulated planner takes it.
 """
 
 from __future__ import annotations
@@ -25,10 +29,8 @@ from mabsense.options import UsageError, positive_int
 if TYPE_CHECKING:
     from mabsense.reference.domains import Monitoring
 
-__all__ = ["PLANNERS", "register"]
+__all__ = ["register"]
 
-#: ``--planner`` / ``--compare`` names: the fast planners and the two baselines.
-PLANNERS = ("exhaustive", "rtbss", "pomcp", "anytime", "index", "greedy", "random")
 #: The exit code after Ctrl-C (128 + SIGINT), the shell's convention.
 EXIT_INTERRUPTED = 130
 #: Refuse exhaustive search above this many belief nodes per decision (default).
@@ -36,13 +38,16 @@ DEFAULT_MAX_NODES = 10**8
 
 
 def _names(args: argparse.Namespace) -> list[str]:
+    from mabsense.fast.search.registry import registered_planners
+
+    known = [e.name for e in registered_planners()]
     if (args.planner is None) == (args.compare is None):
         raise UsageError("give exactly one of --planner and --compare")
     names = [args.planner] if args.planner else [n.strip() for n in args.compare.split(",")]
     for name in names:
-        if name not in PLANNERS:
+        if name not in known:
             raise UsageError(
-                f"--compare: unknown planner {name!r}; expected any of {', '.join(PLANNERS)}"
+                f"--compare: unknown planner {name!r}; expected any of {', '.join(known)}"
             )
     if len(set(names)) != len(names):
         raise UsageError(f"--compare: a planner is named twice in {args.compare!r}")
@@ -50,28 +55,22 @@ def _names(args: argparse.Namespace) -> list[str]:
 
 
 def _settings(names: list[str], args: argparse.Namespace) -> list[object]:
-    """The settings of each named planner, with the planner options applied."""
-    from mabsense.fast.search.cli import DEFAULT_BOUND
-    from mabsense.fast.search.planners import POMCP, RTBSS, Anytime, Exhaustive, Index
-    from mabsense.fast.simulate.baselines import Greedy, Random
+    """The settings of each named planner, with the planner options applied (an option
+    no simulated planner takes is refused, naming the options of the same planners)."""
+    from mabsense.fast.search.cli import settings_from_options
+    from mabsense.fast.search.registry import planner_entry
 
-    if args.bound is not None and "rtbss" not in names:
-        raise UsageError("--bound applies to rtbss, which is not simulated")
-    if (args.sims is not None or args.rollout is not None) and "pomcp" not in names:
-        raise UsageError("--sims and --rollout apply to pomcp, which is not simulated")
-    build = {
-        "exhaustive": Exhaustive,
-        "rtbss": lambda: RTBSS(bound=args.bound or DEFAULT_BOUND),
-        "pomcp": lambda: POMCP(simulations=args.sims or 1000, rollout=args.rollout or "random"),
-        "anytime": Anytime,  # gap 0: the optimal decision, certified
-        "index": Index,  # the Whittle-index policy (fast/search/index.py)
-        "greedy": Greedy,
-        "random": Random,
-    }
-    try:
-        return [build[name]() for name in names]
-    except ValueError as error:
-        raise UsageError(str(error)) from None
+    flags = args.planner_flags
+    for users in flags.values():
+        takers = [entry.name for entry, _ in users]
+        if getattr(args, users[0][1].dest) is not None and not set(takers) & set(names):
+            same = [f for f, u in flags.items() if [e.name for e, _ in u] == takers]
+            listed = (
+                " and ".join(same) if len(same) < 3 else ", ".join(same[:-1]) + f" and {same[-1]}"
+            )
+            verb = "applies" if len(same) == 1 else "apply"
+            raise UsageError(f"{listed} {verb} to {'/'.join(takers)}, which is not simulated")
+    return [settings_from_options(planner_entry(name), args) for name in names]
 
 
 def _writable(text: str | None, suffix: str, option: str) -> Path | None:
@@ -94,7 +93,7 @@ def _writable(text: str | None, suffix: str, option: str) -> Path | None:
 
 
 def _check_tree(spec: Monitoring, settings: list[object], horizon: int, limit: int) -> None:
-    from mabsense.fast.search.planners import Exhaustive
+    from mabsense.fast.search.settings import Exhaustive
     from mabsense.reference.limits import belief_tree_size
 
     if not any(isinstance(s, Exhaustive) for s in settings):
@@ -217,9 +216,13 @@ def _print_summary(records: list[dict]) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``simulate`` to the ``mabsense`` parser."""
-    from mabsense.fast.search.cli import BOUNDS, DEFAULT_BOUND
+    """Add ``simulate`` to the ``mabsense`` parser: its own options, then every registered
+    planner's settings flags (fast/search/registry.py; a flag this command defines itself,
+    ``--seed`` or ``--max-nodes``, keeps this command's meaning)."""
+    from mabsense.fast.search.cli import add_planner_options, planner_flags
+    from mabsense.fast.search.registry import registered_planners
 
+    names = ", ".join(e.name for e in registered_planners())
     p = sub.add_parser(
         "simulate",
         help="closed-loop episodes against a hidden truth; compare planners",
@@ -227,7 +230,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(rewards and entropies in nats).",
     )
     p.add_argument("problem", help="a JSON problem file")
-    p.add_argument("--planner", help=f"one of {', '.join(PLANNERS)}")
+    p.add_argument("--planner", help=f"one of {names}")
     p.add_argument(
         "--compare", metavar="LIST", help="comma-separated planners, e.g. rtbss,pomcp,greedy,random"
     )
@@ -235,9 +238,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=positive_int, default=50, help="steps per episode (50)")
     p.add_argument("--episodes", type=positive_int, default=1, help="episodes (1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the episodes, >= 0 (0)")
-    p.add_argument("--bound", choices=BOUNDS, help=f"RTBSS upper bound (default {DEFAULT_BOUND})")
-    p.add_argument("--sims", type=positive_int, help="POMCP simulations (default 1000)")
-    p.add_argument("--rollout", choices=("random", "greedy"), help="POMCP rollout (random)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--gif", metavar="FILE.gif", help="animate episode 0 (grid problems)")
     p.add_argument("--report", metavar="FILE.md", help="write a markdown report with figures")
@@ -251,4 +251,5 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DEFAULT_MAX_NODES,
         help=f"refuse exhaustive decisions above this many belief nodes ({DEFAULT_MAX_NODES:.0e})",
     )
-    p.set_defaults(run=cmd_simulate)
+    flags = add_planner_options(p, planner_flags(fields_only=True))
+    p.set_defaults(run=cmd_simulate, planner_flags=flags)

@@ -8,7 +8,7 @@ the job finishes, so an interrupted run resumes where it stopped.
 Store keys.  The store's key (config, instance, horizon, planner) fits episodes
 as it is: ``config`` names the experiment (the problem, the number of steps and
 the seed, :func:`config_key`), ``instance`` is the episode index, ``horizon`` the
-planner's look-ahead T and ``planner`` its label (``baselines.planner_label``).
+planner's look-ahead T and ``planner`` its label (``fast.search.registry.planner_label``).
 A store file may so hold several experiments side by side; ``mabsense simulate``
 keeps its episodes in ``RESULTS/simulate.sqlite``, apart from ``reproduce``'s
 ``results.sqlite`` (whose run description, the ``meta`` table, is that run's).
@@ -34,7 +34,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mabsense.fast.experiments.plan import Task
-from mabsense.fast.simulate.baselines import planner_label
+from mabsense.fast.search.registry import planner_label
 from mabsense.fast.simulate.loop import STEP_KEYS
 
 if TYPE_CHECKING:

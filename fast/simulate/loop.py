@@ -57,7 +57,8 @@ import numpy as np
 from mabsense.fast.model.belief import Belief, _likelihoods, _posterior
 from mabsense.fast.model.information import binary_entropy, sensing_information
 from mabsense.fast.model.problem import FactoredProblem
-from mabsense.fast.simulate.baselines import check_settings, decide, planner_label
+from mabsense.fast.search.planners import plan, warm_up
+from mabsense.fast.search.registry import entry_for, planner_label
 from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
@@ -106,30 +107,17 @@ def warm(settings: object) -> float:
     """Compile (or load from numba's cache) the kernels of ``settings`` and of the loop,
     once per process and settings; returns the seconds spent (0 when already done).
 
-    Planners of ``plan`` go through ``fast.search.planners.warm_up``; the baselines
-    decide once on a two-cell problem.  So no step's ``seconds`` includes the JIT.
+    The planner's go through ``fast.search.planners.warm_up`` (its registry entry's
+    ``warm``), the loop's own on one belief update.  So no step's ``seconds`` includes
+    the JIT.
     """
     try:
         if settings in _WARMED:
             return 0.0
     except TypeError:  # unhashable settings: warm every time
         pass
-    from mabsense.fast.search.planners import PLANNER_TYPES, warm_up
-
     start = time.perf_counter()
-    if isinstance(settings, PLANNER_TYPES):
-        warm_up(settings)
-    tiny = FactoredProblem(
-        prior=[0.3, 0.6],
-        sensed=[[0.1, 0.9], [0.2, 0.8]],
-        rest=[[0.1, 0.9], [0.2, 0.8]],
-        q_minus=0.05,
-        q_plus=0.05,
-        gamma=0.95,
-        actions=[[0, 1], [0, 1]],
-        x0=0,
-    )
-    decide(settings, tiny, tiny.initial_belief(), 2, np.random.default_rng(0))
+    warm_up(settings)
     sensing_information(0.5, 0.05, 0.05, 0.2, 0.2)
     _posterior(0.5, 1, _likelihoods(0.5, 0.05, 0.05)[1], 0.05, 0.05)
     with contextlib.suppress(TypeError):
@@ -180,7 +168,7 @@ class Trajectory:
     """One closed-loop mission (module docstring); arrays are read-only, step t in row t.
 
     Attributes:
-        planner: the planner's label (``baselines.planner_label``).
+        planner: the planner's label (``fast.search.registry.planner_label``).
         settings: the planner settings.
         horizon: T, the look-ahead of every decision.
         gamma: the discount of the mission's reward.
@@ -275,16 +263,17 @@ def simulate(
 ) -> Trajectory:
     """One closed-loop mission of ``steps`` steps with ``horizon`` decisions of look-ahead.
 
-    ``settings`` is a baseline (:class:`~mabsense.fast.simulate.baselines.Greedy`,
-    :class:`~mabsense.fast.simulate.baselines.Random`) or any settings that
-    ``fast.search.planners.plan`` accepts.  Every random draw comes from ``rng``
+    ``settings`` are any registered planner's (fast/search/registry.py: the search
+    planners, the baselines :class:`~mabsense.fast.search.baselines.Greedy` and
+    :class:`~mabsense.fast.search.baselines.Random`, plugins); each step is one
+    ``fast.search.planners.plan`` call.  Every random draw comes from ``rng``
     through :func:`streams` (module docstring).  Rewards and entropies are in nats.
 
     Raises ValueError for steps < 1, a bad horizon, unknown settings, a problem
     that is not a FactoredProblem, a bad ``rng``, or a planner that answers an
     action outside A(x).
     """
-    check_settings(settings)
+    entry_for(settings)  # a registered planner, or ValueError naming them
     if not isinstance(problem, FactoredProblem):
         raise ValueError(f"problem: expected a FactoredProblem, got {type(problem).__name__}")
     steps = check_steps(steps)
@@ -319,7 +308,7 @@ def simulate(
     in_planner = 0.0
     for t in range(steps):
         before = time.perf_counter()
-        decision = decide(settings, problem, _belief(x, p), horizon, planner_rng)
+        decision = plan(settings, problem, _belief(x, p), horizon, rng=planner_rng)
         in_planner += time.perf_counter() - before
         a = decision.action
         if a not in allowed[x]:

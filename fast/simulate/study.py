@@ -33,8 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mabsense.fast.experiments.plan import CONFIG_ID
+from mabsense.fast.search.registry import planner_label
 from mabsense.fast.simulate import episodes as ep
-from mabsense.fast.simulate.baselines import planner_label
 from mabsense.fast.simulate.summary import by_planner, mean_interval, paired, verdict
 
 __all__ = ["Study", "run_study", "write_study_report"]
@@ -48,8 +48,8 @@ STORE_NAME = "closed_loop.sqlite"
 def study_planners() -> tuple[tuple[object, int], ...]:
     """(settings, horizon) of the study's planners, in report order: the issue's five,
     and the index policy (issue 13) at T = 6 as a third baseline."""
-    from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive, Index
-    from mabsense.fast.simulate.baselines import Greedy, Random
+    from mabsense.fast.search.baselines import Greedy, Random
+    from mabsense.fast.search.settings import POMCP, RTBSS, Exhaustive, Index
 
     return (
         (Greedy(), 1),

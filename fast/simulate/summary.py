@@ -28,6 +28,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from mabsense.fast.search.registry import planner_entry
+
 __all__ = [
     "METRICS",
     "Interval",
@@ -123,10 +125,19 @@ METRICS: dict[str, Callable[[dict], float]] = {
 
 
 def display_name(rec: dict) -> str:
-    """'label T=h' for a look-ahead planner, the bare label for the baselines."""
-    if rec["settings"]["type"] in ("Greedy", "Random"):
+    """'label T=h' for a look-ahead planner, the bare label for a planner that ignores the
+    horizon (its registry entry's ``lookahead``: pi_G and the random policy)."""
+    if not _looks_ahead(rec["planner"]):
         return rec["planner"]
     return f"{rec['planner']} T={rec['horizon']}"
+
+
+def _looks_ahead(label: str) -> bool:
+    """Whether the planner of a label uses the horizon (an unknown planner: yes)."""
+    try:
+        return planner_entry(label.split("-")[0]).lookahead
+    except ValueError:
+        return True
 
 
 def by_planner(records: Iterable[dict]) -> dict[str, list[dict]]:
