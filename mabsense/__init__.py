@@ -14,12 +14,19 @@ The workflow (values are in nats)::
     mission = mabsense.simulate(mabsense.RTBSS(), problem, steps=20, horizon=3, rng=7)
     mission.discounted_reward, mission.entropy, mission.step(0)   # closed loop, nats
 
+A planner of your own is frozen settings with ``search(problem, belief, horizon, *, rng,
+tree) -> Decision``, registered with ``mabsense.register_planner(mabsense.PlannerEntry(
+"name", Settings, "summary"))`` (or an entry point of the group ``mabsense.planners``);
+``plan``, ``simulate`` and both commands then take it, and ``mabsense.check_planner``
+checks it (docs/developer/extending.md).
+
 Subpackages: ``mabsense.reference`` (the exact oracle), ``mabsense.fast`` (float64
 and numba planners, experiments).  Names are loaded on first use.
 """
 
 from mabsense._lazy import lazy_exports
 
+#: The version, in one place: pyproject.toml reads it (``[tool.setuptools.dynamic]``).
 __version__ = "0.2.0"
 
 _EXPORTS = {
@@ -37,18 +44,27 @@ _EXPORTS = {
     "mutual_information": "mabsense.fast.model.information",
     # planning
     "plan": "mabsense.fast.search.planners",
-    "Decision": "mabsense.fast.search.planners",
-    "Exhaustive": "mabsense.fast.search.planners",
-    "RTBSS": "mabsense.fast.search.planners",
-    "POMCP": "mabsense.fast.search.planners",
-    "Anytime": "mabsense.fast.search.anytime",
-    "Index": "mabsense.fast.search.index",
+    "Decision": "mabsense.fast.search.decision",
+    "Exhaustive": "mabsense.fast.search.settings",
+    "RTBSS": "mabsense.fast.search.settings",
+    "POMCP": "mabsense.fast.search.settings",
+    "Anytime": "mabsense.fast.search.settings",
+    "Index": "mabsense.fast.search.settings",
+    "Greedy": "mabsense.fast.search.baselines",
+    "Random": "mabsense.fast.search.baselines",
     "warm_up": "mabsense.fast.search.planners",
+    # the planner registry (fast/search/registry.py) and its checker
+    "PlannerEntry": "mabsense.fast.search.registry",
+    "option": "mabsense.fast.search.registry",
+    "register_planner": "mabsense.fast.search.registry",
+    "unregister_planner": "mabsense.fast.search.registry",
+    "registered_planners": "mabsense.fast.search.registry",
+    "planner_entry": "mabsense.fast.search.registry",
+    "planner_label": "mabsense.fast.search.registry",
+    "check_planner": "mabsense.fast.search.check",
     # the closed loop
     "simulate": "mabsense.fast.simulate.loop",
     "Trajectory": "mabsense.fast.simulate.loop",
-    "Greedy": "mabsense.fast.simulate.baselines",
-    "Random": "mabsense.fast.simulate.baselines",
     # exact values
     "solve": "mabsense.reference.value_iteration",
     "bounds": "mabsense.reference.relaxations",

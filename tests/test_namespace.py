@@ -76,6 +76,20 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return found
 
 
+def test_the_version_has_one_source(wheel: Path) -> None:
+    """pyproject.toml reads ``mabsense.__version__`` (dynamic): the installed metadata and
+    the wheel carry it, and pyproject.toml states no version of its own."""
+    import importlib.metadata
+    import tomllib
+
+    import mabsense
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert "version" not in project and "version" in project["dynamic"]
+    assert importlib.metadata.version("mabsense") == mabsense.__version__
+    assert wheel.name.startswith(f"mabsense-{mabsense.__version__}-")
+
+
 def test_the_wheel_holds_one_top_level_package(wheel: Path) -> None:
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
