@@ -318,7 +318,7 @@ def test_output_paths_are_checked_before_the_work(
         (["plan", str(EXAMPLE), "-T", "2", "--planner", "pomcp", "--sims", "1e30"], "--sims"),
         (["reproduce", "--horizons", "3-1"], "--horizons"),
         (["reproduce", "--wait", "nan"], "--wait"),
-        (["plan", str(EXAMPLE), "-T", "2", "--planner", "greedy"], "--planner"),
+        (["plan", str(EXAMPLE), "-T", "2", "--planner", "nonsense"], "--planner"),
         (["exact"], "required"),
         (["nosuchcommand"], "invalid choice"),
         (["bench", "--fast", "nosuchkind"], "--fast"),

@@ -26,14 +26,8 @@ from mabsense.fast.model.belief import Belief, successors
 from mabsense.fast.model.information import TIE_TOLERANCE, mutual_information
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.bounds import greedy_action, greedy_value
-from mabsense.fast.search.index import (
-    Index,
-    index_action,
-    index_value,
-    root_upper_bound,
-    whittle_index,
-)
-from mabsense.fast.search.planners import Exhaustive, plan
+from mabsense.fast.search.index import index_action, index_value, root_upper_bound, whittle_index
+from mabsense.fast.search.planners import Exhaustive, Index, plan
 from mabsense.reference.value_iteration import solve
 from tests.cases import CASES, case_ids
 
