@@ -358,3 +358,17 @@ def test_a_search_gets_its_bound_state_as_one_bundle() -> None:
             assert (sb.code, sb.lower) == (b.code, lower)
             assert isinstance(sb.whittle, WhittleState)
             assert isinstance(sb.occupancy, OccupancyState)
+
+
+def test_simulate_applies_only_the_planner_flags_it_offers(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """simulate's own --max-nodes (the exhaustive refusal) is not the anytime planner's
+    field of that name; the anytime planner's --gap is."""
+    from mabsense.cli import main
+
+    argv = ["simulate", str(PROBLEM), "-T", "2", "--steps", "2", "--planner", "anytime"]
+    argv += ["--gap", "0.01", "--max-nodes", "1000", "--json", "--quiet"]
+    assert main([*argv, "--results", str(tmp_path)]) == 0
+    (episode,) = json.loads(capsys.readouterr().out)["episodes"]
+    assert episode["planner"] == planner_label(Anytime(gap=0.01)) == "anytime-whittle-k-gap=0.01"

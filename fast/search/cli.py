@@ -104,10 +104,11 @@ def add_planner_options(p: argparse.ArgumentParser, flags: Flags) -> Flags:
     return added
 
 
-def settings_from_options(entry: PlannerEntry, args: argparse.Namespace) -> object:
-    """The settings of ``entry`` with the flags given in ``args`` (UsageError for a flag
-    whose condition does not hold, or a value the settings refuse)."""
-    options = [o for o in entry.options if o.field is not None]
+def settings_from_options(entry: PlannerEntry, args: argparse.Namespace, flags: Flags) -> object:
+    """The settings of ``entry`` with the planner ``flags`` (those the command added) given
+    in ``args``; UsageError for a flag whose condition does not hold, or a value the
+    settings refuse."""
+    options = [o for o in entry.options if o.field is not None and o.flag in flags]
     given = {o.field: getattr(args, o.dest) for o in options if getattr(args, o.dest) is not None}
     for o in options:
         if o.field in given and o.condition is not None:
@@ -145,7 +146,7 @@ def _planner_settings(args: argparse.Namespace) -> object:
     from mabsense.fast.search.registry import planner_entry
 
     _check_options(args, args.planner_flags)
-    return settings_from_options(planner_entry(args.planner), args)
+    return settings_from_options(planner_entry(args.planner), args, args.planner_flags)
 
 
 def fast_tree_size(problem: FactoredProblem, horizon: int, cap: int | None = None) -> int:

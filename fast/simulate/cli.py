@@ -70,7 +70,7 @@ def _settings(names: list[str], args: argparse.Namespace) -> list[object]:
             )
             verb = "applies" if len(same) == 1 else "apply"
             raise UsageError(f"{listed} {verb} to {'/'.join(takers)}, which is not simulated")
-    return [settings_from_options(planner_entry(name), args) for name in names]
+    return [settings_from_options(planner_entry(name), args, flags) for name in names]
 
 
 def _writable(text: str | None, suffix: str, option: str) -> Path | None:
