@@ -76,6 +76,9 @@ from mabsense.reference.factored import benchmark as factored_benchmark
 
 __all__ = ["KINDS", "main", "run"]
 
+#: The bounds of ``rtbss`` (fast/search/bound_registry.py): the experiments' but the
+#: occupancy bound, which costs more than exhaustive search and is measured by ``bounds``.
+SEARCH_BOUNDS = tuple(b.name for b in BOUNDS if b.experiments and not b.occupancy)
 #: Speed-up targets over exhaustive search at T = 6 (issues 3 and 5).
 TARGETS = {"rtbss pk": 10.0, "rtbss whittle-k": 5.0}
 #: The paper's Table I: mean nodes of exhaustive search at T = 3..6.
@@ -222,14 +225,14 @@ def bench_rtbss(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row
     problem = _domain(seed)
     points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
     planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
-    planners.update({f"rtbss {b}": RTBSS(b) for b in ("pu", "pk", "whittle", "whittle-k")})
+    planners.update({f"rtbss {b}": RTBSS(b) for b in SEARCH_BOUNDS})
     return _speed_rows("", _interleaved(problem, points, planners, horizon), horizon, False)
 
 
 def bench_whittle(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
     """The valid bounds against exhaustive search in Case 1 and Case 2 (medium)."""
     planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
-    planners.update({f"rtbss {b}": RTBSS(b) for b in ("whittle", "whittle-k")})
+    planners.update({f"rtbss {b.name}": RTBSS(b.name) for b in BOUNDS if b.whittle})
     rows = []
     for case in ("1", "2-medium"):
         problem = _domain(seed, case)

@@ -42,6 +42,7 @@ import numpy as np
 from tabulate import tabulate
 
 from mabsense.fast.experiments.certified import grid_problem, random_beliefs
+from mabsense.fast.search.bound_registry import BOUNDS
 from mabsense.fast.search.planners import (
     POMCP,
     RTBSS,
@@ -56,20 +57,20 @@ from mabsense.fast.search.planners import (
 
 __all__ = ["PLANNERS", "ScalingPlan", "measure", "write_scaling_report"]
 
+#: The RTBSS bounds of the report (fast/search/bound_registry.py): the experiments' but the
+#: occupancy bound, which costs more than exhaustive search on every grid here.
+SCALED_BOUNDS = tuple(b for b in BOUNDS if b.experiments and not b.occupancy)
 #: The planners of the report, by name: settings for a per-decision budget (seconds).
 PLANNERS: dict[str, Callable[[float], Planner]] = {
     "exhaustive": lambda budget: Exhaustive(),
-    "rtbss pu": lambda budget: RTBSS("pu"),
-    "rtbss pk": lambda budget: RTBSS("pk"),
-    "rtbss whittle": lambda budget: RTBSS("whittle"),
-    "rtbss whittle-k": lambda budget: RTBSS("whittle-k"),
+    **{f"rtbss {b.name}": lambda budget, b=b: RTBSS(b.name) for b in SCALED_BOUNDS},
     "anytime gap 0": lambda budget: Anytime(time_limit=budget),
     "anytime 1%": lambda budget: Anytime(relative_gap=0.01, time_limit=budget),
     "index": lambda budget: Index(),
     "pomcp 1000": lambda budget: POMCP(1000),
 }
-#: Planners whose every answer is exact (V* and an optimal action).
-EXACT = ("exhaustive", "rtbss whittle", "rtbss whittle-k")
+#: Planners whose every answer is exact (V* and an optimal action): RTBSS with a valid bound.
+EXACT = ("exhaustive", *(f"rtbss {b.name}" for b in SCALED_BOUNDS if b.valid))
 #: The figures, relative to the report's folder.
 TIME_FIGURE, NODES_FIGURE = "figures/scaling_time.png", "figures/scaling_nodes.png"
 #: Growth per step assumed before two horizons were measured.

@@ -159,20 +159,22 @@ VALID_BOUNDS = tuple(b.name for b in BOUNDS if b.certifies)
 DEFAULT_BOUND = "whittle-k"
 
 
+_BY_NAME = {b.name: b for b in BOUNDS}
+_BY_CODE = {b.code: b for b in BOUNDS}
+
+
 def bound_named(name: object) -> Bound:
     """The bound called ``name``; ValueError naming the known names otherwise."""
-    for b in BOUNDS:
-        if b.name == name:
-            return b
-    raise ValueError(f"bound: expected one of {sorted(BOUND_CODES)}, got {name!r}")
+    if not isinstance(name, str) or name not in _BY_NAME:
+        raise ValueError(f"bound: expected one of {sorted(BOUND_CODES)}, got {name!r}")
+    return _BY_NAME[name]
 
 
 def bound_by_code(code: int) -> Bound:
     """The bound of a kernel code; ValueError for an unknown code."""
-    for b in BOUNDS:
-        if b.code == code:
-            return b
-    raise ValueError(f"bound code: expected one of {sorted(BOUND_CODES.values())}, got {code!r}")
+    if code not in _BY_CODE:
+        raise ValueError(f"bound code: expected one of {sorted(_BY_CODE)}, got {code!r}")
+    return _BY_CODE[code]
 
 
 def bound_code(name: object) -> int:

@@ -27,6 +27,7 @@ with every bound (the README's Performance section).
 
 from __future__ import annotations
 
+import weakref
 from typing import TYPE_CHECKING
 
 from numba import njit, types
@@ -108,6 +109,10 @@ def _bundle(code: int, lower: bool, ws: WhittleState, os: OccupancyState) -> Sea
     return SearchBounds(code, lower, ws, os)
 
 
+#: Bundles kept per problem (weakly) and (horizon, code, lower), like the states they hold.
+_BUNDLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def search_bounds(
     problem: FactoredProblem, belief: Belief, horizon: int, bound: str | int, lower: bool
 ) -> SearchBounds:
@@ -116,9 +121,15 @@ def search_bounds(
     ``bound`` is a bound name or kernel code (fast/search/bound_registry.py); its
     Lagrangian arm trees are rebuilt for this belief (``search_state``, the search's own
     work), the occupancy layers emptied (``occupancy_state``; RTBSS solves the root's).
-    Both states are allocated once per problem and horizon and reused.
+    Both states are allocated once per problem and horizon and reused in place, so the
+    bundle that holds them is too (built once per problem, horizon, bound and ``lower``).
     """
     record = bound_by_code(bound) if isinstance(bound, int) else bound_named(bound)
     ws = search_state(problem, belief, horizon, record.whittle)
     os = occupancy_state(problem, horizon)
-    return _bundle(record.code, bool(lower), ws, os)
+    bundles = _BUNDLES.setdefault(problem, {})
+    key = (horizon, record.code, bool(lower))
+    sb = bundles.get(key)
+    if sb is None:
+        sb = bundles[key] = _bundle(record.code, bool(lower), ws, os)
+    return sb
