@@ -49,6 +49,19 @@ planner (listing the known ones).
 
 Nothing here imports numba, numpy or the exact side: the command line builds its options
 from this table, and a planner's kernels load when it first searches.
+
+Why this shape.  The settings classes themselves carry the flags (``option`` metadata on
+their fields), so a flag cannot drift from the field it sets, and they live in modules
+that import no kernels (fast/search/settings.py, fast/search/baselines.py): ``mabsense
+--help`` and a bad option need no numba, and the kernel modules take the fields as
+arguments and never import a settings module, so an edit to a help text leaves numba's
+cache valid (fast/numba_cache.py).  A label is one generic rule rather than a parser per
+planner because the stores, the experiments and the reports already keyed records by that
+rule (fast/simulate's old ``planner_label``): the committed reports keep their bytes.
+``warm`` is a function of the settings, not a list, because what a search compiles can
+depend on them (the anytime planner and the index policy on ``"auto"`` trees also reach
+the compact arm trees of fast/search/arms.py on large grids, which the warm-up's small
+problem does not).
 """
 
 from __future__ import annotations
