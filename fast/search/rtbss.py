@@ -87,6 +87,7 @@ from mabsense.fast.search.occupancy import (
     occupancy_push,
     occupancy_root,
     occupancy_row,
+    occupancy_state,
     occupancy_statistics,
     occupancy_top,
     occupancy_up,
@@ -271,6 +272,8 @@ def search(
     ``layers``: layers solved below the root, ``evaluations``: of D_tau, in all}.
     """
     occupied = bound_by_code(code).occupancy
+    if occupied:  # the layers' arrays: allocated before the clock, once per problem, horizon
+        occupancy_state(problem, horizon)
     bundle: list[SearchBounds] = []  # the search's, for the occupancy statistics
 
     def kernel(b: LazyBelief, t: Trace, me: int) -> float:

@@ -13,7 +13,9 @@ they use them:
   trees built for a bound with ``Bound.whittle`` (and only the two-step scratch
   ``step_r`` otherwise, which ``node_bounds`` uses at h = 2 for every bound);
 * ``occupancy``: the occupancy layers (fast/search/occupancy.py ``occupancy_state``),
-  solved at the root by RTBSS for a bound with ``Bound.occupancy``.
+  solved at the root by RTBSS for a bound with ``Bound.occupancy``; for any other bound a
+  one-cell state of the same type, shared and never read (no search allocates layers it
+  does not use).
 
 A new bound with per-search state adds a field here and its construction in
 :func:`search_bounds`; no kernel signature changes (docs/developer/extending.md).
@@ -33,13 +35,13 @@ from typing import TYPE_CHECKING
 from numba import njit, types
 from numba.experimental import structref
 
+from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.bound_registry import bound_by_code, bound_named
 from mabsense.fast.search.occupancy import OccupancyState, occupancy_state
 from mabsense.fast.search.whittle import WhittleState, search_state
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
-    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = ["SEARCH_BOUNDS_FIELDS", "SearchBounds", "search_bounds"]
 
@@ -111,6 +113,26 @@ def _bundle(code: int, lower: bool, ws: WhittleState, os: OccupancyState) -> Sea
 
 #: Bundles kept per problem (weakly) and (horizon, code, lower), like the states they hold.
 _BUNDLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: The shared one-cell occupancy state of the bounds that use none (built on first use).
+_NO_LAYERS: list[OccupancyState] = []
+
+
+def _no_layers() -> OccupancyState:
+    """An OccupancyState of a one-cell problem at one step: the bundle's field type for a
+    bound without occupancy layers, which no kernel reads."""
+    if not _NO_LAYERS:
+        one = FactoredProblem(
+            prior=[0.5],
+            sensed=[[0.1, 0.9]],
+            rest=[[0.1, 0.9]],
+            q_minus=0.05,
+            q_plus=0.05,
+            gamma=0.95,
+            actions=[[0]],
+            x0=0,
+        )
+        _NO_LAYERS.append(occupancy_state(one, 1))
+    return _NO_LAYERS[0]
 
 
 def search_bounds(
@@ -120,13 +142,14 @@ def search_bounds(
 
     ``bound`` is a bound name or kernel code (fast/search/bound_registry.py); its
     Lagrangian arm trees are rebuilt for this belief (``search_state``, the search's own
-    work), the occupancy layers emptied (``occupancy_state``; RTBSS solves the root's).
-    Both states are allocated once per problem and horizon and reused in place, so the
-    bundle that holds them is too (built once per problem, horizon, bound and ``lower``).
+    work), the occupancy layers, for a bound that has them, emptied (``occupancy_state``;
+    RTBSS solves the root's).  Both states are allocated once per problem and horizon and
+    reused in place, so the bundle that holds them is too (built once per problem,
+    horizon, bound and ``lower``).
     """
     record = bound_by_code(bound) if isinstance(bound, int) else bound_named(bound)
     ws = search_state(problem, belief, horizon, record.whittle)
-    os = occupancy_state(problem, horizon)
+    os = occupancy_state(problem, horizon) if record.occupancy else _no_layers()
     bundles = _BUNDLES.setdefault(problem, {})
     key = (horizon, record.code, bool(lower))
     sb = bundles.get(key)
