@@ -30,7 +30,7 @@ them alike), with Python's garbage collector off during the timed loop (as
   belief as ``rtbss`` does: mean and median ms, their ratios to exhaustive search,
   action nodes, how often the value is V*, and the tightness U(b) / V*(b) - 1 (mean
   and worst); targets of issue 12 for the default valid bound (DEFAULT_BOUND of
-  fast/search/cli.py): >= 20x on the 6 x 6 grid and >= 5x on the 20 x 20 grid.
+  fast/search/bound_registry.py): >= 20x on the 6 x 6 grid and >= 5x on the 20 x 20 grid.
 * ``pomcp``: POMCP simulations per second at T = 6 from the centre cell; target
   >= 5e5/s.
 * ``table1``: mean exhaustive action and belief nodes over the 36 start cells
@@ -69,12 +69,16 @@ from mabsense.fast.experiments.faults import bench_faults
 from mabsense.fast.experiments.instances import centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
+from mabsense.fast.search.bound_registry import BOUNDS, DEFAULT_BOUND
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, Planner, plan, warm_up
 from mabsense.fast.simulate.bench import bench_loop
 from mabsense.reference.factored import benchmark as factored_benchmark
 
 __all__ = ["KINDS", "main", "run"]
 
+#: The bounds of ``rtbss`` (fast/search/bound_registry.py): the experiments' but the
+#: occupancy bound, which costs more than exhaustive search and is measured by ``bounds``.
+SEARCH_BOUNDS = tuple(b.name for b in BOUNDS if b.experiments and not b.occupancy)
 #: Speed-up targets over exhaustive search at T = 6 (issues 3 and 5).
 TARGETS = {"rtbss pk": 10.0, "rtbss whittle-k": 5.0}
 #: The paper's Table I: mean nodes of exhaustive search at T = 3..6.
@@ -221,14 +225,14 @@ def bench_rtbss(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row
     problem = _domain(seed)
     points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
     planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
-    planners.update({f"rtbss {b}": RTBSS(b) for b in ("pu", "pk", "whittle", "whittle-k")})
+    planners.update({f"rtbss {b}": RTBSS(b) for b in SEARCH_BOUNDS})
     return _speed_rows("", _interleaved(problem, points, planners, horizon), horizon, False)
 
 
 def bench_whittle(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
     """The valid bounds against exhaustive search in Case 1 and Case 2 (medium)."""
     planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
-    planners.update({f"rtbss {b}": RTBSS(b) for b in ("whittle", "whittle-k")})
+    planners.update({f"rtbss {b.name}": RTBSS(b.name) for b in BOUNDS if b.whittle})
     rows = []
     for case in ("1", "2-medium"):
         problem = _domain(seed, case)
@@ -240,14 +244,13 @@ def bench_whittle(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[R
 
 #: Issue 12's speed-up targets for the default valid bound at T = 6.
 BOUNDS_TARGETS = {"6x6": 20.0, "20x20": 5.0}
-#: The bounds of the ``bounds`` benchmark, in table order.
-ALL_BOUNDS = ("pu", "pk", "whittle", "whittle-k", "occupancy")
+#: The bounds of the ``bounds`` benchmark, in table order: every bound RTBSS runs with in
+#: the experiments (fast/search/bound_registry.py).
+ALL_BOUNDS = tuple(b.name for b in BOUNDS if b.experiments)
 
 
 def bench_bounds(seed: int = 0, horizon: int = 6, beliefs: int = 100) -> list[Row]:
     """Every RTBSS bound against exhaustive search, with tightness (module docstring)."""
-    from mabsense.fast.search.cli import DEFAULT_BOUND
-
     planners: dict[str, Planner] = {"exhaustive": Exhaustive()}
     planners.update({f"rtbss {b}": RTBSS(b) for b in ALL_BOUNDS})
     default = f"rtbss {DEFAULT_BOUND}"
