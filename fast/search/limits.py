@@ -10,12 +10,13 @@ fast/model/information.py, fast/search/*.py):
 
 * the search model of one horizon: the reach masks and sorted lists of
   ``_reach_table``, (M + 1)(T + 1) M (1 + 8) + 8 (M + 1)(T + 1), the rest-chain
-  powers 16 M (T + 1), and the action table, its counts and the chains, 8 M D + 24 M;
+  powers 16 M (T + 1), the distance table 8 M^2, and the action table, its counts and
+  the chains, 8 M D + 24 M;
 * the lazy belief: five M x T arrays and the order table, 48 M (T + 1), and its
   stacks, 80 (T + 1);
 * RTBSS: the Whittle state, always allocated (its two-step scratch serves every
-  bound): the distance table 8 M^2 and 64 M (T + 1); with ``whittle``/``whittle-k``
-  also the arm trees, M (3^T - 1) / 2 + 1 nodes of 113 bytes (at most
+  bound): 64 M (T + 1); with ``whittle``/``whittle-k``
+  also the arm trees, M (3^T - 1) / 2 + 1 nodes of 112 bytes (at most
   MAX_TREE_NODES, fast/search/whittle.py) and the caches, 2048 (M T + (M + 1)(T + 1)
   + T (T + 1));
 * POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D) + 64, and one batch of
@@ -85,7 +86,7 @@ TREE_NODE_BYTES = 3000
 #: fast/search/pomcp.py: simulations per numba call.
 POMCP_BATCH = 4096
 #: fast/search/whittle.py: bytes per arm-tree node, and the cache slots.
-WHITTLE_NODE_BYTES = 113
+WHITTLE_NODE_BYTES = 112
 WHITTLE_CACHE_SLOTS = 64
 #: The field a memory refusal names: the input that sets the largest part.
 PART_FIELDS = {
@@ -125,7 +126,7 @@ def _model_parts(problem: FactoredProblem, horizon: int) -> dict[str, int]:
     """The search model of one horizon and the lazy belief (module docstring)."""
     m, width, n = problem.cells, problem.actions.shape[1], horizon + 1
     return {
-        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n + 8 * m * width + 24 * m,
+        "reach tables": (m + 1) * n * (9 * m + 8) + 16 * m * n + 8 * m * (m + width) + 24 * m,
         "belief": 48 * m * n + 80 * n,
     }
 
@@ -190,7 +191,7 @@ def rtbss_size(
     nodes = _full_tree(problem, horizon, max_nodes, "RTBSS", " in the worst case")
     m, n = problem.cells, horizon + 1
     parts = _model_parts(problem, horizon)
-    parts["Whittle state"] = 8 * m * m + 64 * m * n
+    parts["Whittle state"] = 64 * m * n
     if bound_named(settings.bound).whittle is not None:
         log_nodes = _whittle_nodes_log10(m, horizon)
         if max_nodes is not None and log_nodes > math.log10(MAX_TREE_NODES):
