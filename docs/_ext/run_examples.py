@@ -26,6 +26,7 @@ import re
 import subprocess
 import sys
 import traceback
+import types
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,7 +94,9 @@ def run(page: Path, workdir: Path) -> int:
     prepare(workdir)
     os.chdir(workdir)
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
-    namespace: dict[str, object] = {"__name__": "__docs__"}
+    page_module = types.ModuleType("__docs__")  # a real module: dataclasses look it up
+    sys.modules[page_module.__name__] = page_module
+    namespace = page_module.__dict__
     for block in blocks(text):
         where = f"{page}:{block.line}"
         if block.language == "python" and block.mark != "not-run":
