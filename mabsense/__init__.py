@@ -21,7 +21,12 @@ tree) -> Decision``, registered with ``mabsense.register_planner(mabsense.Planne
 checks it (docs/developer/extending.md).
 
 Subpackages: ``mabsense.reference`` (the exact oracle), ``mabsense.fast`` (float64
-and numba planners, experiments).  Names are loaded on first use.
+and numba planners, experiments), ``gym`` (a Gymnasium environment), ``pomdp``
+(pomdp-py models), ``interop`` (what both bridges share) and ``testing`` (hypothesis
+strategies and profiles).  Modules: ``cli`` (the ``mabsense`` command), ``options``
+(its option types and exit codes), ``core`` (provenance, limits and validation that
+both halves use), ``numba_cache`` (the kernels' cache folder).  Names are loaded on
+first use.
 """
 
 from mabsense._lazy import lazy_exports

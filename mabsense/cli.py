@@ -3,9 +3,16 @@
 | subcommand | module |
 |---|---|
 | ``exact``, ``theory`` | ``mabsense.reference.cli`` |
+| ``certify`` (a problem file) | ``mabsense.reference.certify.cli`` |
 | ``plan`` | ``mabsense.fast.search.cli`` |
-| ``reproduce``, ``report``, ``bench`` | ``mabsense.fast.experiments.cli`` |
+| ``reproduce``, ``report``, ``bench``, ``certify --results`` | ``mabsense.fast.experiments.cli`` |
 | ``simulate`` | ``mabsense.fast.simulate.cli`` |
+
+(``mabsense.fast.experiments.cli`` adds ``--results`` to the ``certify`` parser the exact
+side registers: the exact oracle imports nothing from the fast half.)  Every
+``register`` and every module-level import of these modules is light (no numpy, numba,
+sympy or networkx), so ``mabsense --help`` and an argument error cost a fraction of a
+second; a command imports its work when it runs (tests/test_layers.py).
 
 This module only builds the parser from those modules' ``register`` functions and
 maps errors to exit codes, each as one line on stderr of at most 299 characters
@@ -15,7 +22,11 @@ maps errors to exit codes, each as one line on stderr of at most 299 characters
   damaged or busy result store, a planner plugin that fails to load):
   :class:`~mabsense.options.UsageError` or a ``ValueError`` naming the field, exit
   code 2 (an argparse error raises ``SystemExit(2)``, as argparse itself does);
-* Ctrl-C: "interrupted", exit code 130 (``reproduce`` prints how to resume);
+* Ctrl-C: "interrupted", exit code 130 (the commands that store their results,
+  ``reproduce``, ``certify --results`` and ``simulate``, print what is stored and how
+  to resume).  Run as the program, the first Ctrl-C interrupts and every later one is
+  ignored until the process has exited, so a second Ctrl-C cannot cut the clean-up
+  short or print a traceback;
 * anything else is a bug: one line naming the exception, exit code 1;
   ``MABSENSE_TRACEBACK=1`` re-raises it with its traceback.
 """
@@ -68,17 +79,35 @@ def _say(prog: str, message: object) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (module docstring).
 
-    After an interrupt, Ctrl-C stays ignored: run as the program (``argv`` None) until
-    the process has exited, so that a second Ctrl-C cannot cut the clean-up or the
+    Run as the program (``argv`` None), the first SIGINT raises KeyboardInterrupt and
+    every later one is ignored, and after an interrupt Ctrl-C stays ignored until the
+    process has exited, so that a second Ctrl-C cannot cut the clean-up or the
     interpreter's shutdown short (it would end the process by SIGINT instead of exit
     code 130); called with ``argv`` (in-process), the previous handler is restored.
     """
     previous = signal.getsignal(signal.SIGINT)
-    code = _main(list(sys.argv[1:] if argv is None else argv))
-    if code == EXIT_INTERRUPTED:
-        restore = signal.SIG_IGN if argv is None else previous
-        signal.signal(signal.SIGINT, restore if restore is not None else signal.SIG_DFL)
+    if argv is None and previous is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _FirstInterrupt())
+    try:
+        code = _main(list(sys.argv[1:] if argv is None else argv))
+    finally:
+        if argv is not None:
+            signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
+    if code == EXIT_INTERRUPTED and argv is None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     return code
+
+
+class _FirstInterrupt:
+    """A SIGINT handler: KeyboardInterrupt the first time, nothing after (``main``)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def __call__(self, signum: int, frame: object) -> None:
+        self.count += 1
+        if self.count == 1:
+            raise KeyboardInterrupt
 
 
 def _main(argv: list[str]) -> int:

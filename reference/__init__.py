@@ -4,10 +4,13 @@ Modules, one idea each: ``exact`` (numbers and certified comparison), ``model``
 (the MOMDP), ``belief`` (eq. 1), ``information`` (eq. 2), ``value_iteration``
 (eq. 3), ``relaxations`` (eqs. 4-6), ``whittle`` (the Lagrangian bound),
 ``occupancy`` (the occupancy LP bound and its certificate),
-``domains`` (monitoring on grids and graphs), ``problem_file`` (JSON),
-``limits`` (size estimates), and the subpackage ``theory`` (the checkers of the
-paper's claims, random problems, counterexamples, the theory report).
-Public names are loaded on first use.
+``domains`` (monitoring on grids and graphs), ``paper`` (the paper's Section VI
+domain: its configurations and random instances), ``problem_file`` (JSON),
+``limits`` (size estimates), ``cli`` (``mabsense exact`` and ``theory``), and the
+subpackages ``factored`` (the exact factored mode), ``certify`` (certified enclosures
+at the paper's size, ``mabsense certify``) and ``theory`` (the checkers of the paper's
+claims, random problems, counterexamples, the theory report).  It imports nothing
+from mabsense.fast (tests/test_layers.py).  Public names are loaded on first use.
 """
 
 from mabsense._lazy import lazy_exports

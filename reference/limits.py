@@ -68,29 +68,33 @@ MAX_WORK = 1e8 lets every instance of ``mabsense bench --exact`` run (the larges
 Case 2 at T = 4, is 3.6e7) and refuses a 3x3 Case 2 grid at T = 1
 (5.4e8; it took minutes and 1.5 GB before this limit).  Both are compared with stated
 limits (--max-work; --max-memory, else the smaller of DEFAULT_MEMORY and the
-machine's available memory, :func:`memory_limit`).
+machine's available memory, ``mabsense.core.memory_limit``).
+
+The error type, the memory limit and the formatting of counts and sizes are shared
+with the fast half and live in mabsense/core.py; this module imports the domain only
+inside the functions that read one, so its constants load without sympy (the
+``mabsense`` parser reads them).
 """
 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
-from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mabsense.reference.domains import MAX_KERNEL_ENTRIES, Monitoring
-from mabsense.reference.model import MAX_JOINT_STATES, MOMDP
+from mabsense.core import LimitError, format_bytes, format_count, memory_limit
+
+if TYPE_CHECKING:  # imported where used: the constants above load without sympy
+    from mabsense.reference.domains import Monitoring
+    from mabsense.reference.model import MOMDP
 
 __all__ = [
-    "DEFAULT_MEMORY",
     "MAX_DIGITS",
     "MAX_DIGITS_FACTORED",
     "MAX_WORK",
     "DigitsBound",
-    "LimitError",
-    "available_memory",
     "belief_tree_size",
     "check_digits",
     "check_exact",
@@ -99,10 +103,7 @@ __all__ = [
     "exact_memory",
     "exact_tree_size",
     "exact_work",
-    "format_bytes",
-    "format_count",
     "kernel_entries",
-    "memory_limit",
     "monitoring_tree_size",
     "tree_log10_lower",
 ]
@@ -113,9 +114,6 @@ MAX_DIGITS = 40
 #: refines a coprime basis by gcds): the paper's 6 x 6 files (16-digit decimals)
 #: reach D = 124 at T = 6, solved in seconds (``mabsense bench --fast factored``).
 MAX_DIGITS_FACTORED = 1000
-#: The memory a command may plan to use when no limit is given: the smaller of this
-#: and the machine's available memory (a shared machine runs other work too).
-DEFAULT_MEMORY = 2 * 2**30
 #: Integer operations of the exact reference above which it refuses (module docstring).
 MAX_WORK = 10**8
 #: Integer operations per Fraction product of the kernel construction, and per belief
@@ -130,84 +128,6 @@ KERNEL_BYTES = 1000
 ENTRY_BYTES = 400
 DIGIT_BYTES = 2
 NODE_BYTES = 4000
-
-
-class LimitError(ValueError):
-    """An instance above a size limit.
-
-    The message names the field, states the estimate and the limit, and says how
-    to raise the limit; ``field`` is the option or entry that sets the size.
-    """
-
-    def __init__(self, field: str, message: str) -> None:
-        super().__init__(f"{field}: {message}")
-        self.field = field
-
-
-def format_count(n: int | float) -> str:
-    """A count for a message: exact below 10^6, else three digits and an exponent."""
-    if isinstance(n, int) and n < 10**6:
-        return str(n)
-    if isinstance(n, int) and n.bit_length() > 1000:
-        return f"10^{math.log10(n):.1f}"
-    return f"{float(n):.3g}"
-
-
-def format_bytes(n: int | float) -> str:
-    """A size in binary units (KiB, MiB, GiB, TiB; larger as a power of ten)."""
-    for unit, scale in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
-        if n >= scale:
-            if n >= 1000 * 2**40:
-                return f"{float(n):.3g} bytes"
-            return f"{n / scale:.1f} {unit}"
-    return f"{int(n)} bytes"
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to this process now, or None when unknown.
-
-    Linux's MemAvailable (/proc/meminfo), lowered to the cgroup's remaining
-    allowance (memory.max - memory.current) inside a container; elsewhere the
-    free physical pages (os.sysconf).
-    """
-    found = []
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                found.append(int(line.split()[1]) * 1024)
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        used = Path("/sys/fs/cgroup/memory.current").read_text().strip()
-        if limit != "max":
-            found.append(max(int(limit) - int(used), 0))
-    except (OSError, ValueError):
-        pass
-    if not found:
-        try:
-            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-        except (OSError, ValueError, AttributeError):
-            return None
-    return min(found)
-
-
-def memory_limit(explicit: int | None = None) -> tuple[int, str]:
-    """The memory limit of a command and how to state it in a refusal.
-
-    ``explicit`` (from ``--max-memory``) wins; else the smaller of DEFAULT_MEMORY
-    and the available memory.
-    """
-    if explicit is not None:
-        return explicit, f"limit {format_bytes(explicit)} (--max-memory)"
-    available = available_memory()
-    if available is not None and available < DEFAULT_MEMORY:
-        return available, (
-            f"this machine has {format_bytes(available)} available (--max-memory overrides)"
-        )
-    return DEFAULT_MEMORY, (
-        f"default limit {format_bytes(DEFAULT_MEMORY)}; raise it with --max-memory"
-    )
 
 
 def _reachable(x0: Hashable, successors: Callable[[Hashable], Sequence[Hashable]]) -> list:
@@ -438,10 +358,13 @@ def check_exact(
     space and kernels (the limits of ``Monitoring.to_momdp``), the belief nodes of
     the trees (``max_nodes``), the digits of the integers factored (``max_digits``),
     the work (``max_work``) and the memory (``max_memory``, default
-    :func:`memory_limit`).  Raises :class:`LimitError` (or ``ProblemError`` for the
+    ``mabsense.core.memory_limit``).  Raises :class:`LimitError` (or ``ProblemError`` for the
     joint space, as ``to_momdp`` would) stating the estimate, the limit and the
     option that raises it.
     """
+    from mabsense.reference.domains import MAX_KERNEL_ENTRIES
+    from mabsense.reference.model import MAX_JOINT_STATES
+
     joint = spec.joint_size
     if joint > MAX_JOINT_STATES:
         spec.to_momdp()  # raises its own "graph" error before building anything

@@ -124,11 +124,11 @@ from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief, initial_belief
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.exact import ZERO, InfoNumber, compare
 from mabsense.reference.model import MOMDP
-from mabsense.reference.value_iteration import check_horizon
 from mabsense.reference.whittle import (
     Arm,
     arms_from_momdp,

@@ -32,10 +32,11 @@ from __future__ import annotations
 from collections.abc import Hashable, Iterable
 from dataclasses import dataclass
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief, initial_belief
 from mabsense.reference.exact import InfoNumber, compare
 from mabsense.reference.model import MOMDP
-from mabsense.reference.value_iteration import ValueIteration, check_horizon
+from mabsense.reference.value_iteration import ValueIteration
 
 __all__ = [
     "RELAXED_STATE",

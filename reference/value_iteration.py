@@ -23,21 +23,13 @@ from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief, initial_belief, successors
 from mabsense.reference.exact import ZERO, InfoNumber, compare, max_with_ties
 from mabsense.reference.information import mutual_information
 from mabsense.reference.model import MOMDP
 
-__all__ = ["Solution", "ValueIteration", "check_horizon", "solve"]
-
-
-def check_horizon(horizon: object, minimum: int = 1) -> int:
-    """A horizon must be an integer >= minimum (bool and float are refused)."""
-    if isinstance(horizon, bool) or not isinstance(horizon, int):
-        raise ValueError(f"horizon: expected an integer, got {horizon!r}")
-    if horizon < minimum:
-        raise ValueError(f"horizon: must be at least {minimum}, got {horizon}")
-    return horizon
+__all__ = ["Solution", "ValueIteration", "solve"]
 
 
 @dataclass(frozen=True)

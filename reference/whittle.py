@@ -118,13 +118,13 @@ from functools import cached_property
 
 import mpmath
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief, initial_belief
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.exact import ZERO, ExactValueError, InfoNumber, compare, ln
 from mabsense.reference.information import entropy
 from mabsense.reference.model import MOMDP, read_row
 from mabsense.reference.relaxations import relaxed_actions
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = [
     "GRID_POINTS",

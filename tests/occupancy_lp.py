@@ -128,9 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     import statistics
     import time
 
-    from mabsense.fast.experiments.instances import paper_instance
-    from mabsense.fast.experiments.plan import CONFIG_ID, instance_rng
     from mabsense.fast.search.planners import Exhaustive, plan
+    from mabsense.reference.paper import CONFIG_ID, instance_rng, paper_instance
 
     parser = argparse.ArgumentParser(prog="python -m tests.occupancy_lp", description=main.__doc__)
     parser.add_argument("--case", choices=list(CONFIG_ID), default="1")

@@ -20,13 +20,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mabsense.fast.experiments.benchmark import random_beliefs
-from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.experiments.bench.common import random_beliefs
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.anytime import plot_trace
 from mabsense.fast.search.planners import Anytime, Decision, Exhaustive, plan
 from mabsense.reference.domains import Monitoring
+from mabsense.reference.paper import paper_instance
 from mabsense.reference.problem_file import load, load_with_notes
 from mabsense.reference.value_iteration import solve
 from mabsense.testing.strategies import monitoring_problems

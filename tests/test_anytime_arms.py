@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import mabsense.fast.search.arms as arms
-from mabsense.fast.experiments.certified import grid_problem, random_beliefs
+from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.bounds import BOUND_WHITTLE_K, greedy_value
 from mabsense.fast.search.index import root_upper_bound

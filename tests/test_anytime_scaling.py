@@ -1,11 +1,11 @@
-"""The scaling report (fast/experiments/scaling.py): its rules on a tiny plan."""
+"""The scaling report (fast/experiments/reports/scaling.py): its rules on a tiny plan."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from mabsense.fast.experiments import scaling
-from mabsense.fast.experiments.scaling import Cell, ScalingPlan
+from mabsense.fast.experiments.reports import scaling
+from mabsense.fast.experiments.reports.scaling import Cell, ScalingPlan
 from mabsense.fast.search.planners import Decision
 
 TINY = ScalingPlan(grids=(3,), horizons=(2, 3, 4), beliefs=2, budget=0.5, seed=1)

@@ -136,7 +136,7 @@ def test_json_round_trip() -> None:
 
 @pytest.fixture(scope="module")
 def paper_problem(tmp_path_factory: pytest.TempPathFactory):
-    from mabsense.fast.experiments.instances import centre_cell, paper_instance
+    from mabsense.reference.paper import centre_cell, paper_instance
 
     spec = paper_instance(np.random.default_rng(3), "2-fast").with_x0(centre_cell())
     path = tmp_path_factory.mktemp("certify") / "paper.json"

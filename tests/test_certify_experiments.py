@@ -1,4 +1,4 @@
-"""Certifying stored experiments (fast/experiments/certify.py): coverage, resumption,
+"""Certifying stored experiments (fast/experiments/certify/run.py): coverage, resumption,
 workers, the verdicts and the certified report."""
 
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from mabsense.cli import main
-from mabsense.fast.experiments.certify import (
+from mabsense.fast.experiments.certify.run import (
     FULL_UP_TO,
     CertificateStore,
     certify_results,
@@ -16,9 +16,9 @@ from mabsense.fast.experiments.certify import (
     tasks_of,
     verdicts,
 )
-from mabsense.fast.experiments.plan import Plan, describe, tasks
-from mabsense.fast.experiments.runner import run_tasks
-from mabsense.fast.experiments.store import ResultStore
+from mabsense.fast.experiments.runs.decisions import run_tasks
+from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
+from mabsense.fast.experiments.runs.store import ResultStore
 
 PLAN = Plan.make(case="2", beliefs=3, horizons=(1, 2, 3, 5), seed=7)
 

@@ -6,9 +6,9 @@ from pathlib import Path
 import pytest
 
 from mabsense.cli import main
-from mabsense.fast.experiments.plan import Plan, tasks
-from mabsense.fast.experiments.runner import run_tasks
-from mabsense.fast.experiments.store import ResultStore
+from mabsense.fast.experiments.runs.decisions import run_task, run_tasks
+from mabsense.fast.experiments.runs.plan import Plan, tasks
+from mabsense.fast.experiments.runs.store import ResultStore
 
 PLAN = Plan.make(beliefs=3, horizons=(1, 2, 3), pomcp_budgets=(10, 100), seed=7)
 
@@ -38,31 +38,35 @@ def test_plan_sizes() -> None:
         (1, 2, 3, 4, 5, 6),
         (10, 100, 1000, 10000),
     )
-    assert (default.occupancy_beliefs, full.occupancy_beliefs) == (None, 250)
+    assert (default.occupancy, full.occupancy) == (2, 10)
     with pytest.raises(ValueError, match="case"):
         Plan.make(case="3")
-    with pytest.raises(ValueError, match="occupancy_beliefs"):
-        Plan.make(occupancy_beliefs=-1)
-    assert Plan.make(beliefs=5, occupancy_beliefs=9).occupancy_beliefs is None  # all of them
+    assert Plan.make(beliefs=1).occupancy == 1  # at most every belief
 
 
-def test_occupancy_on_the_first_beliefs_only(tmp_path: Path) -> None:
-    """A plan with occupancy_beliefs=1 runs rtbss-occupancy on instance 0 only; the store
-    counts its tasks as done, its records as the plan's, and the reports as complete."""
-    from mabsense.fast.experiments.reports import coverage
+def test_the_first_instances_carry_exact_occupancy_brackets(tmp_path: Path) -> None:
+    """A plan brackets the occupancy LP exactly on its first instances at T <= 4: the
+    store counts a task as done only with its brackets, and every bracket is certified
+    to hold V* (the LP is an upper bound) with lower <= upper."""
+    from mabsense.fast.experiments.runs.plan import OCCUPANCY_UP_TO
 
-    plan = Plan.make(case="2", beliefs=2, horizons=(1, 2), occupancy_beliefs=1, seed=7)
+    plan = Plan.make(case="2", beliefs=2, horizons=(1, 2, 5), seed=7)
     todo = tasks(plan)
-    assert [("rtbss-occupancy" in t.planners) for t in todo] == [True, False] * 3
+    assert [t.occupancy for t in todo] == [(1, 2), (1, 2)] * 3
+    assert plan.occupancy_horizons == tuple(t for t in (1, 2) if t <= OCCUPANCY_UP_TO)
     store = ResultStore(tmp_path / "r" / "results.sqlite")
+    store.add(run_task(todo[0]))  # the records alone: not done
+    assert not store.done(todo[0]) and todo[0] in store.todo(plan)
     run_tasks(todo, store, progress=False)
     assert store.todo(plan) == []
-    records = store.records(plan)
-    occupancy = {(r["config"], r["instance"]) for r in records if r["planner"] == "rtbss-occupancy"}
-    assert occupancy == {(c, 0) for c in plan.configs}
-    cover = coverage(records, plan)
-    assert (cover.stored, cover.total) == (6, 6)
-    assert plan.planned("rtbss-occupancy") == 1 and plan.planned("exhaustive") == 2
+    brackets = store.occupancy(plan)
+    assert {(b["config"], b["instance"], b["horizon"]) for b in brackets} == {
+        (c, i, t) for c in plan.configs for i in (0, 1) for t in (1, 2)
+    }
+    for b in brackets:
+        assert b["valid"] and b["lower_gap"] <= b["upper_gap"] and b["upper_gap"] >= 0
+        if b["horizon"] == 1:  # one decision: the LP is exact (its optimum is max_a R)
+            assert not b["exceeds"] and abs(b["upper_gap"]) < 1e-12
     store.close()
 
 

@@ -74,7 +74,7 @@ def test_cases_match_the_joint_reference(name: str) -> None:
 
 
 def test_seven_digit_decimals_match_the_joint_reference() -> None:
-    from mabsense.reference.factored.benchmark import seven_digits
+    from mabsense.fast.experiments.bench.factored import seven_digits
 
     spec = load(SEVEN_DIGITS)
     assert seven_digits() == spec  # the benchmark's copy of the file

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from numba import njit
 
-from mabsense.fast.experiments.instances import CASES, centre_cell, paper_instance
 from mabsense.fast.model.belief import Belief, likelihoods, posterior, touch
 from mabsense.fast.model.information import fill_memo, memo_lookup
 from mabsense.fast.model.problem import FactoredProblem
@@ -24,6 +23,7 @@ from mabsense.fast.search.bounds import (
 from mabsense.fast.search.exhaustive import search
 from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
 from mabsense.fast.search.search_bounds import search_bounds
+from mabsense.reference.paper import CASES, centre_cell, paper_instance
 
 TIE = 1e-12
 

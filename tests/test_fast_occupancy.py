@@ -32,8 +32,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mabsense.cli import main
-from mabsense.fast.experiments.instances import paper_instance
-from mabsense.fast.experiments.plan import CONFIG_ID
 from mabsense.fast.model.belief import Belief, update
 from mabsense.fast.model.information import binary_entropy, sensing_information
 from mabsense.fast.model.problem import FactoredProblem
@@ -46,6 +44,7 @@ from mabsense.fast.search.occupancy import (
 from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
 from mabsense.fast.search.whittle import LAMBDAS, whittle_point
 from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.paper import CONFIG_ID, paper_instance
 from mabsense.reference.problem_file import load_with_notes
 from mabsense.reference.value_iteration import solve
 from mabsense.testing.strategies import monitoring_problems

@@ -8,7 +8,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.belief import Belief, initial_belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import exhaustive, rtbss
@@ -16,6 +15,7 @@ from mabsense.fast.search.bound_registry import bound_code
 from mabsense.fast.search.bounds import greedy_action, greedy_value, relaxed_greedy_value
 from mabsense.fast.search.planners import POMCP, RTBSS, Decision, Exhaustive, plan
 from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.paper import paper_instance
 from mabsense.reference.problem_file import load
 from mabsense.reference.relaxations import Bounds, bounds
 from mabsense.reference.theory.random_problems import NumpySource, random_monitoring

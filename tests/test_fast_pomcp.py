@@ -4,11 +4,11 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.belief import initial_belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import pomcp
 from mabsense.fast.search.planners import POMCP, plan
+from mabsense.reference.paper import paper_instance
 from mabsense.reference.relaxations import bounds
 from mabsense.reference.theory.random_problems import NumpySource, random_monitoring
 

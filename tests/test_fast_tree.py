@@ -6,7 +6,6 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive, plan
 from mabsense.fast.search.tree import (
@@ -15,6 +14,7 @@ from mabsense.fast.search.tree import (
     pruned_fraction,
     write_graphml,
 )
+from mabsense.reference.paper import paper_instance
 
 PROBLEMS = Path(__file__).parent / "problems"
 

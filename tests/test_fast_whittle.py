@@ -29,12 +29,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import mabsense.fast.search.whittle as fast_whittle
-from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.belief import Belief, update
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import RTBSS, Exhaustive, plan
 from mabsense.fast.search.whittle import LAMBDAS, whittle_bound, whittle_curve, whittle_point
 from mabsense.reference.domains import Monitoring, grid_graph
+from mabsense.reference.paper import paper_instance
 from mabsense.reference.problem_file import load, load_with_notes
 from mabsense.reference.value_iteration import solve
 from mabsense.reference.whittle import arms_from_monitoring, lambda_grid, relaxation

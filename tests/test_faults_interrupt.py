@@ -22,9 +22,10 @@ from pathlib import Path
 import pytest
 
 from mabsense.cli import main
-from mabsense.fast.experiments.plan import Plan, describe, tasks
-from mabsense.fast.experiments.runner import Interrupted, run_task, run_tasks
-from mabsense.fast.experiments.store import DECISIONS, ResultStore
+from mabsense.fast.experiments.runs.decisions import run_task, run_tasks
+from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
+from mabsense.fast.experiments.runs.runner import Interrupted
+from mabsense.fast.experiments.runs.store import DECISIONS, ResultStore
 
 #: Seconds within which an interrupted run must have exited (a deadlock never does).
 STOP_BOUND = 20.0
@@ -164,7 +165,7 @@ def test_interrupt_before_any_task_binds_nothing(
 ) -> None:
     """A run stopped before its first task (Ctrl-C during the kernels' warm-up) stores
     no record, and the store then takes any plan (issue 10, reproduction 4)."""
-    from mabsense.fast.experiments import runner
+    from mabsense.fast.experiments.runs import runner
 
     def interrupted_warm_up() -> None:
         raise KeyboardInterrupt

@@ -21,15 +21,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mabsense.cli import main
-from mabsense.fast.experiments.faults import DECIMALS  # the 7-digit example
+from mabsense.core import LimitError
+from mabsense.fast.experiments.bench.exact import instance
+from mabsense.fast.experiments.bench.faults import DECIMALS  # the 7-digit example
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import pomcp
 from mabsense.fast.search.limits import MAX_DEPTH, check_search, search_memory
 from mabsense.fast.search.planners import POMCP, RTBSS, Exhaustive, plan
 from mabsense.reference import exact
-from mabsense.reference.benchmark import instance
 from mabsense.reference.limits import (
-    LimitError,
     belief_tree_size,
     exact_digits,
     exact_memory,

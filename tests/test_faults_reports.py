@@ -12,10 +12,11 @@ from pathlib import Path
 import pytest
 
 from mabsense.cli import main
-from mabsense.fast.experiments.plan import Plan, describe, tasks
-from mabsense.fast.experiments.reports import coverage, write_reports
-from mabsense.fast.experiments.runner import run_tasks
-from mabsense.fast.experiments.store import DECISIONS, ResultStore
+from mabsense.fast.experiments.paper.cases import write_reports
+from mabsense.fast.experiments.reports.coverage import coverage
+from mabsense.fast.experiments.runs.decisions import run_tasks
+from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
+from mabsense.fast.experiments.runs.store import DECISIONS, ResultStore
 
 PLAN = Plan.make(case="all", beliefs=3, horizons=(1, 2, 3), pomcp_budgets=(10,), seed=4)
 #: Cells of a table: "| a | b |" -> ["a", "b"].

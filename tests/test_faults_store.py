@@ -18,10 +18,10 @@ from pathlib import Path
 import pytest
 
 from mabsense.cli import main
-from mabsense.fast.experiments import store as store_module
-from mabsense.fast.experiments.plan import Plan, describe, tasks
-from mabsense.fast.experiments.runner import run_task, run_tasks
-from mabsense.fast.experiments.store import (
+from mabsense.fast.experiments.runs import store as store_module
+from mabsense.fast.experiments.runs.decisions import run_task, run_tasks
+from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
+from mabsense.fast.experiments.runs.store import (
     DECISIONS,
     ResultStore,
     StoreBusy,
@@ -189,7 +189,7 @@ def test_a_second_writer_is_refused_until_the_first_closes(tmp_path: Path) -> No
 
 HOLDER = """
 import sys, time
-from mabsense.fast.experiments.store import ResultStore
+from mabsense.fast.experiments.runs.store import ResultStore
 store = ResultStore(sys.argv[1], holder="the holder")
 print("locked", flush=True)
 time.sleep(float(sys.argv[2]))

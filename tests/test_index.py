@@ -20,14 +20,14 @@ import itertools
 import numpy as np
 import pytest
 
-from mabsense.fast.experiments.benchmark import random_beliefs
-from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.experiments.bench.common import random_beliefs
 from mabsense.fast.model.belief import Belief, successors
 from mabsense.fast.model.information import TIE_TOLERANCE, mutual_information
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.bounds import greedy_action, greedy_value
 from mabsense.fast.search.index import index_action, index_value, root_upper_bound, whittle_index
 from mabsense.fast.search.planners import Exhaustive, Index, plan
+from mabsense.reference.paper import paper_instance
 from mabsense.reference.value_iteration import solve
 from tests.cases import CASES, case_ids
 

@@ -94,7 +94,7 @@ def test_the_wheel_holds_one_top_level_package(wheel: Path) -> None:
     names = zipfile.ZipFile(wheel).namelist()
     tops = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
     assert tops == {"mabsense"}
-    for module in ("reference/exact.py", "fast/search/rtbss.py", "fast/experiments/runner.py"):
+    for module in ("reference/exact.py", "fast/search/rtbss.py", "fast/experiments/runs/runner.py"):
         assert f"mabsense/{module}" in names
 
 

@@ -1,4 +1,4 @@
-"""The numba cache folder is keyed on the kernel sources (fast/numba_cache.py).
+"""The numba cache folder is keyed on the kernel sources (mabsense/numba_cache.py).
 
 Nothing in the repository is edited: copies of the sources in a temporary folder
 stand in for an edit.
@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from mabsense.fast import CACHE_DIR
-from mabsense.fast.numba_cache import cache_dir, kernel_sources, package_roots, source_hash
+from mabsense.numba_cache import cache_dir, kernel_sources, package_roots, source_hash
 
 
 @pytest.fixture
@@ -39,7 +39,7 @@ def test_the_closure_holds_the_kernels_and_what_they_import() -> None:
     assert {"mabsense.reference.whittle", "mabsense.reference.exact"} <= names
     # code no kernel imports does not invalidate the cache
     assert "mabsense.reference.theory.report" not in names
-    assert "mabsense.fast.experiments.reports" not in names
+    assert "mabsense.fast.experiments.paper.cases" not in names
 
 
 def test_an_edit_to_an_imported_module_moves_the_cache(

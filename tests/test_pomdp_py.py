@@ -20,7 +20,6 @@ import pomdp_py
 import pytest
 
 import mabsense
-from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.pomdp import (
     BeliefState,
@@ -34,6 +33,7 @@ from mabsense.pomdp import (
 from mabsense.pomdp.compare import decide, main
 from mabsense.reference.exact import as_fraction
 from mabsense.reference.factored import solve as exact_solve
+from mabsense.reference.paper import paper_instance
 from tests.cases import CASES
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -26,8 +26,8 @@ import pytest
 
 import mabsense
 from mabsense.cli import _parser
-from mabsense.fast.experiments import plan as experiment_plan
-from mabsense.fast.experiments.reports import BOUND_NAMES
+from mabsense.fast.experiments.reports.sections import BOUND_NAMES
+from mabsense.fast.experiments.runs import plan as experiment_plan
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import bounds, index
 from mabsense.fast.search.bound_registry import BOUND_CODES, BOUNDS, VALID_BOUNDS, bound_named
@@ -342,10 +342,9 @@ def test_the_lists_of_bounds_are_the_registry() -> None:
     for b in BOUNDS:
         assert getattr(bounds, "BOUND_" + b.name.upper().replace("-", "_")) == b.code
     assert index.VALID_BOUNDS == VALID_BOUNDS == ("whittle", "whittle-k")
-    assert experiment_plan.RTBSS_BOUNDS == ("pu", "pk", "whittle", "whittle-k", "occupancy")
+    assert experiment_plan.RTBSS_BOUNDS == ("pu", "pk", "whittle", "whittle-k")
     assert list(BOUND_NAMES) == list(experiment_plan.RTBSS_BOUNDS)
     assert BOUND_NAMES["whittle-k"] == "Lagrangian k-step (valid)"
-    assert experiment_plan.OCCUPANCY == "rtbss-occupancy"
     assert bound_named("whittle").needs and not bound_named("pu").needs
 
 

@@ -7,8 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mabsense.fast.experiments.instances import paper_instance
-from mabsense.fast.experiments.stats import wilson_interval
+from mabsense.fast.experiments.reports.stats import wilson_interval
 from mabsense.fast.model.belief import Belief, update
 from mabsense.fast.model.information import binary_entropy, mutual_information
 from mabsense.fast.model.problem import FactoredProblem
@@ -23,6 +22,7 @@ from mabsense.fast.search.registry import (
     unregister_planner,
 )
 from mabsense.fast.simulate.loop import STEP_KEYS, Trajectory, simulate, streams
+from mabsense.reference.paper import paper_instance
 from tests.cases import CASES
 
 #: One of each kind of planner, at small budgets.

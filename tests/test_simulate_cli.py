@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from mabsense.cli import main
-from mabsense.fast.experiments.store import ResultStore
+from mabsense.fast.experiments.runs.store import ResultStore
 from mabsense.fast.search.baselines import Greedy, Random
 from mabsense.fast.search.planners import POMCP, RTBSS
 from mabsense.fast.simulate import episodes as ep

@@ -2,7 +2,7 @@
 
 import pytest
 
-from mabsense.fast.experiments.stats import wilson_interval
+from mabsense.fast.experiments.reports.stats import wilson_interval
 
 
 def test_known_values() -> None:

@@ -5,12 +5,13 @@ from fractions import Fraction as F
 import pytest
 from hypothesis import given, settings
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief, initial_belief, successors
 from mabsense.reference.domains import Monitoring, grid_graph
 from mabsense.reference.exact import ZERO, InfoNumber, compare
 from mabsense.reference.information import mutual_information
 from mabsense.reference.model import MOMDP
-from mabsense.reference.value_iteration import ValueIteration, check_horizon, solve
+from mabsense.reference.value_iteration import ValueIteration, solve
 from mabsense.testing.strategies import small_problems
 
 

@@ -1,6 +1,6 @@
 """The report check of CI (fast/experiments/verify.py): which cells it compares."""
 
-from mabsense.fast.experiments.reports import WALL_CLOCK, nodes_and_time
+from mabsense.fast.experiments.reports.sections import WALL_CLOCK, nodes_and_time
 from mabsense.fast.experiments.verify import compare_reports, tables
 
 REPORT = f"""# Case 1

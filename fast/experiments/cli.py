@@ -1,78 +1,57 @@
-"""The experiments' subcommands: ``mabsense reproduce``, ``report`` and ``bench``.
+"""The experiments' subcommands: ``mabsense reproduce``, ``report`` and ``bench``, and the
+``--results`` half of ``certify`` (fast/experiments/certify/cli.py).
 
-* ``reproduce``: the experiments of Section VI (module ``runner``), then the reports,
-  and the scaling report (module ``scaling``, measured afresh on every run).
-  The quick default writes its reports under the results folder
+* ``reproduce``: the experiments of Section VI (fast/experiments/runs/), the scaling
+  measurements (fast/experiments/reports/scaling.py) and the closed-loop study
+  (fast/simulate/study.py), each stored as it is computed, then the reports from the
+  stores.  The quick default writes its reports under the results folder
   (``results/reports/``) and never touches the committed ``reports/``; ``--full``
   (or an explicit ``--reports``) writes ``reports/``.
 * ``report``: rewrite the reports from stored results alone (the same rule for
   where they go, from the stored run).
-* ``bench``: the benchmarks of the exact reference and of the fast planners.
+* ``bench``: the benchmarks (fast/experiments/bench/).
+
+``cmd_reproduce`` reads as its steps: parse the options into what the run computes
+(:func:`_reproduction`), check the sizes and the output folders before anything is
+written (:func:`_check`), run or resume the stored computations (:func:`_run`), write
+the reports from the stores (:func:`_write`), and certify (``--certify``).  Ctrl-C at
+any step exits with code 130 within seconds, keeps every finished task and prints the
+command that resumes.  A rerun whose results are all stored computes nothing: no
+kernel is compiled or loaded.
+
+Registering these commands imports nothing heavy (no numpy, numba, sympy or networkx):
+the work imports on ``run`` (tests/test_layers.py).
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
-from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from mabsense.fast.experiments.plan import FULL_OCCUPANCY_BELIEFS
 from mabsense.options import (
     EXIT_INTERRUPTED,
     UsageError,
     byte_size,
     horizons,
-    nonnegative_int,
     positive_int,
     seconds,
     seed,
     writable_folder,
 )
 
-__all__ = ["portable_command", "register", "reports_folder"]
+if TYPE_CHECKING:
+    from mabsense.fast.experiments.reports.scaling import ScalingPlan
+    from mabsense.fast.experiments.runs.plan import Plan
+    from mabsense.fast.simulate.study import Study
 
-#: Options whose value is a path: recorded relative to the working directory, or
-#: as a placeholder when outside it (no machine path enters a report).
-PATH_OPTIONS = ("--results", "--reports", "--out", "--counterexamples")
+__all__ = ["register"]
 
-
-def portable_command(prog: str, argv: Sequence[str], cwd: Path | None = None) -> str:
-    """The command line as recorded in a report: no absolute path of this machine.
-
-    A path option's value is made relative to ``cwd`` when it lies below it, and
-    replaced by a placeholder (``RESULTS``, ``REPORTS``...) otherwise.
-    """
-    here = (cwd or Path.cwd()).resolve()
-    words, pending = [prog], None
-    for word in argv:
-        option, eq, value = word.partition("=")
-        if pending is not None:
-            words.append(_portable_path(word, pending, here))
-            pending = None
-        elif eq and option in PATH_OPTIONS:
-            words.append(f"{option}={_portable_path(value, option, here)}")
-        else:
-            words.append(word)
-            pending = word if word in PATH_OPTIONS else None
-    return " ".join(words)
-
-
-def _portable_path(value: str, option: str, here: Path) -> str:
-    path = Path(value)
-    if not path.is_absolute():
-        return value
-    try:
-        return path.resolve().relative_to(here).as_posix() or "."
-    except ValueError:
-        return option.lstrip("-").upper()
-
-
-def reports_folder(explicit: str | None, full: bool, results: str | Path) -> Path:
-    """Where reports go: ``explicit``, else reports/ for a full run, else results/reports."""
-    if explicit is not None:
-        return Path(explicit)
-    return Path("reports") if full else Path(results) / "reports"
+#: The result store of a run, in its --results folder.
+RESULTS_STORE = "results.sqlite"
 
 
 def _report_meta(meta: dict) -> dict:
@@ -86,7 +65,6 @@ def _report_meta(meta: dict) -> dict:
         **meta,
         "revision": revision,
         "beliefs": plan.get("beliefs", "?"),
-        "occupancy_beliefs": plan.get("occupancy_beliefs"),
         "horizons": ", ".join(map(str, plan.get("horizons", []))),
     }
 
@@ -99,51 +77,93 @@ def _existing(path: Path) -> Path:
     return path
 
 
-def cmd_reproduce(args: argparse.Namespace) -> int:
-    """``mabsense reproduce``: run (or resume) the experiments, then write the reports.
+@dataclass(frozen=True)
+class Reproduction:
+    """What one ``mabsense reproduce`` computes and where it goes."""
 
-    Everything is validated before the store is touched: the plan, its sizes in
-    closed form (``runner.check_plan``), the output folders; then the store is
-    locked and bound to the plan (``store.ResultStore.claim``).  Ctrl-C stops the
-    run within seconds, keeps every finished task and prints the command that
-    resumes (exit code 130).
-    """
-    import shlex
-    import shutil
+    plan: Plan
+    study: Study
+    scaling: ScalingPlan
+    command: str
+    resume: str
 
-    from mabsense.fast.experiments.plan import Plan, describe, tasks
-    from mabsense.fast.experiments.reports import write_reports
-    from mabsense.fast.experiments.runner import Interrupted, check_plan, run_tasks
-    from mabsense.fast.experiments.store import DECISIONS, ResultStore
-    from mabsense.reference.theory.report import git_revision
+
+@dataclass(frozen=True)
+class Outputs:
+    """The checked folders of a run: its store's and its reports'."""
+
+    results: Path
+    reports: Path
+
+
+def _reproduction(args: argparse.Namespace) -> Reproduction:
+    """Step 1, parse: the plan, the closed-loop study and the scaling plan of the options."""
+    from mabsense.core import portable_command
+    from mabsense.fast.experiments.reports.scaling import ScalingPlan
+    from mabsense.fast.experiments.runs.plan import Plan
+    from mabsense.fast.simulate.study import study_of
 
     try:
-        experiment = Plan.make(
+        plan = Plan.make(
             full=args.full,
             case=args.case,
             horizons=args.horizons,
             beliefs=args.beliefs,
             seed=args.seed,
-            occupancy_beliefs=args.occupancy_beliefs,
         )
+        study = study_of(args)
     except ValueError as error:
         raise UsageError(str(error)) from None
+    return Reproduction(
+        plan,
+        study,
+        ScalingPlan.make(args.full, args.seed),
+        portable_command("mabsense reproduce", args.argv),
+        shlex.join(["mabsense", "reproduce", *args.argv]),
+    )
+
+
+def _check(args: argparse.Namespace, run: Reproduction) -> Outputs:
+    """Step 2, check before anything is written: the plan's and the study's sizes in
+    closed form (``runs.decisions.check_plan``, ``study.check_study``) and the output
+    folders (``--results``, ``--reports``: created if missing, refused when a file or not
+    writable)."""
+    import shutil
+
+    from mabsense.fast.experiments.runs.decisions import check_plan
+    from mabsense.fast.experiments.runs.store import reports_folder
+    from mabsense.fast.simulate.study import check_study
+
+    results = writable_folder(args.results, "--results")
+    reports = writable_folder(reports_folder(args.reports, args.full, args.results), "--reports")
     check_plan(
-        experiment,
+        run.plan,
         max_nodes=args.max_nodes,
         max_memory=args.max_memory,
         workers=args.workers,
-        free_disk=shutil.disk_usage(_existing(Path(args.results))).free,
+        free_disk=shutil.disk_usage(_existing(results)).free,
     )
-    results = writable_folder(args.results, "--results")
-    folder = writable_folder(reports_folder(args.reports, args.full, args.results), "--reports")
-    command = portable_command("mabsense reproduce", args.argv)
-    resume = shlex.join(["mabsense", "reproduce", *args.argv])
-    store = ResultStore(results / "results.sqlite", holder=command, wait=args.wait)
+    check_study(run.study, args.max_memory)
+    return Outputs(results, reports)
+
+
+def _run(args: argparse.Namespace, run: Reproduction, out: Outputs) -> int | None:
+    """Step 3, run or resume (each result stored as it comes): the decision tasks, the
+    scaling measurements, the closed-loop study.  None when done; the exit code 130 after
+    Ctrl-C, with what is stored and the command that resumes."""
+    from mabsense.core import git_revision
+    from mabsense.fast.experiments.reports.scaling import measure_into
+    from mabsense.fast.experiments.runs.decisions import run_tasks
+    from mabsense.fast.experiments.runs.plan import describe, tasks
+    from mabsense.fast.experiments.runs.runner import Interrupted
+    from mabsense.fast.experiments.runs.store import DECISIONS, ResultStore
+    from mabsense.fast.simulate.study import run_study
+
+    store = ResultStore(out.results / RESULTS_STORE, holder=run.command, wait=args.wait)
     try:
-        store.claim(DECISIONS, describe(experiment))
-        todo = store.todo(experiment)
-        total = len(tasks(experiment))
+        store.claim(DECISIONS, describe(run.plan))
+        todo = store.todo(run.plan)
+        total = len(tasks(run.plan))
         print(
             f"{total - len(todo)} of {total} tasks already stored in {store.path}", file=sys.stderr
         )
@@ -152,7 +172,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         earlier = [r for r in meta.get("revisions", [meta.get("revision")]) if r]
         store.set_meta(
             {
-                "command": command,
+                "command": run.command,
                 "revision": revision,
                 "revisions": sorted(set(earlier) | {revision}) if todo else earlier or [revision],
                 "full": bool(args.full),
@@ -169,56 +189,125 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             )
         except Interrupted as stop:
             stored = total - len(todo) + stop.stored
-            print(
-                f"mabsense reproduce: interrupted; {stored} of {total} tasks are stored in "
-                f"{store.path} ({stop.stored} in this run), none is lost",
-                file=sys.stderr,
+            return _interrupted(
+                f"{stored} of {total} tasks are stored in {store.path} ({stop.stored} in this "
+                "run), none is lost",
+                run,
             )
-            print(f"resume with: {resume}", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        records, meta = store.records(experiment), store.meta()
+        revision = store.meta().get("revision")  # the revision the run's records are of
+        try:
+            measure_into(store, run.scaling, revision)
+        except KeyboardInterrupt:
+            return _interrupted(f"all {total} tasks are stored in {store.path}", run)
     finally:
         store.close()
-    for path in write_reports(records, _report_meta(meta), folder, plan=experiment):
-        print(f"wrote {path}")
-    from mabsense.fast.experiments.scaling import write_scaling_report  # issue 13
+    try:
+        run_study(
+            run.study,
+            out.results,
+            command=run.command,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            progress=not args.quiet,
+            revision=revision,
+        )
+    except (Interrupted, KeyboardInterrupt):
+        return _interrupted(
+            f"the experiments are stored in {out.results}; the closed-loop episodes "
+            "finished so far are kept",
+            run,
+        )
+    return None
 
-    command = portable_command("mabsense reproduce", args.argv)
-    revision = meta.get("revision")  # as the case reports: the revision the run started at
-    path = write_scaling_report(
-        folder, full=args.full, seed=args.seed, command=command, revision=revision
-    )
-    print(f"wrote {path}")
-    from mabsense.fast.simulate.study import reproduce_hook  # the closed loop (issue 14)
 
-    study = reproduce_hook(
-        args, folder, workers=args.workers, scheduler=args.scheduler, revision=revision
-    )
-    print(f"wrote {study}")
-    if args.certify:
-        from mabsense.fast.experiments.certify import certify_results
+def _interrupted(what: str, run: Reproduction) -> int:
+    print(f"mabsense reproduce: interrupted; {what}", file=sys.stderr)
+    print(f"resume with: {run.resume}", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
-        for path in certify_results(
+
+def _write(run: Reproduction, out: Outputs) -> list[Path]:
+    """Step 4, write the reports from the stores alone: case1.md, case2.md, scaling.md
+    and closed_loop.md."""
+    from mabsense.fast.experiments.paper.cases import write_reports
+    from mabsense.fast.experiments.reports.scaling import write_scaling_report
+    from mabsense.fast.experiments.runs.store import ResultStore
+    from mabsense.fast.simulate.study import write_study_report
+
+    store = ResultStore(out.results / RESULTS_STORE, readonly=True)
+    try:
+        records, meta = store.records(run.plan), store.meta()
+        brackets = store.occupancy(run.plan)
+        written = write_reports(records, _report_meta(meta), out.reports, run.plan, brackets)
+        written.append(
+            write_scaling_report(
+                out.reports,
+                full=bool(meta.get("full")),
+                command=run.command,
+                plan_=run.scaling,
+                store=store,
+            )
+        )
+    finally:
+        store.close()
+    written.append(write_study_report(out.results, out.reports))
+    return written
+
+
+def _certify(args: argparse.Namespace, run: Reproduction) -> int:
+    """Step 5 (``--certify``): certify the stored decisions and write certified.md."""
+    from mabsense.fast.experiments.certify.run import Interrupted, certify_results
+
+    try:
+        paths = certify_results(
             args.results,
             workers=args.workers,
             scheduler=args.scheduler,
             reports=args.reports,
             progress=not args.quiet,
-            command=command,
-        ):
-            print(f"wrote {path}")
+            command=run.command,
+            restore_signals=False,
+        )
+    except Interrupted as stop:
+        return _interrupted(
+            f"{stop.stored} of {stop.total} decisions are certified and stored in {stop.path}",
+            run,
+        )
+    for path in paths:
+        print(f"wrote {path}")
     return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """``mabsense reproduce``: parse, check, run (or resume), write the reports, certify.
+
+    Everything is checked before the store is touched (:func:`_check`); then the store
+    is locked and bound to the plan (``runs.store.ResultStore.claim``).  Ctrl-C stops
+    the run within seconds, keeps every finished task and prints the command that
+    resumes (exit code 130).
+    """
+    run = _reproduction(args)
+    out = _check(args, run)
+    stopped = _run(args, run, out)
+    if stopped is not None:
+        return stopped
+    for path in _write(run, out):
+        print(f"wrote {path}")
+    return _certify(args, run) if args.certify else 0
 
 
 def cmd_report(args: argparse.Namespace) -> int:
     """``mabsense report``: rewrite the reports from a store alone, stating its coverage."""
-    from mabsense.fast.experiments.reports import coverage, write_reports
-    from mabsense.fast.experiments.store import ResultStore
+    from mabsense.fast.experiments.paper.cases import write_reports
+    from mabsense.fast.experiments.reports.coverage import coverage
+    from mabsense.fast.experiments.reports.scaling import write_stored_scaling
+    from mabsense.fast.experiments.runs.store import ResultStore, reports_folder
+    from mabsense.fast.simulate.study import report_hook
 
     results = Path(args.results)
     if results.exists() and not results.is_dir():
         raise UsageError(f"--results: {results} is a file, not a folder")
-    path = results / "results.sqlite"
+    path = results / RESULTS_STORE
     if not path.exists():
         raise UsageError(f"results: no stored results in {args.results} (run mabsense reproduce)")
     store = ResultStore(path, readonly=True)
@@ -227,12 +316,15 @@ def cmd_report(args: argparse.Namespace) -> int:
         if experiment is None:
             raise UsageError(f"results: {path} records no plan")
         records, meta = store.records(experiment), store.meta()
+        brackets = store.occupancy(experiment)
+        folder = writable_folder(
+            reports_folder(args.reports, bool(meta.get("full")), args.results), "--reports"
+        )
+        written = write_reports(records, _report_meta(meta), folder, experiment, brackets)
+        written += write_stored_scaling(store, folder, meta)
     finally:
         store.close()
-    folder = writable_folder(
-        reports_folder(args.reports, bool(meta.get("full")), args.results), "--reports"
-    )
-    for p in write_reports(records, _report_meta(meta), folder, plan=experiment):
+    for p in written:
         print(f"wrote {p}")
     cover = coverage(records, experiment)
     if cover.stored < cover.total:
@@ -241,63 +333,29 @@ def cmd_report(args: argparse.Namespace) -> int:
             "mark every figure computed from fewer records than planned",
             file=sys.stderr,
         )
-    from mabsense.fast.simulate.study import report_hook  # the closed loop (issue 14)
-
     for p in report_hook(args.results, folder):
         print(f"wrote {p}")
     return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """``mabsense bench``: the exact reference's and the fast planners' benchmarks."""
-    from tabulate import tabulate
+    """``mabsense bench``: the benchmarks (fast/experiments/bench/kinds.py)."""
+    from mabsense.fast.experiments.bench.kinds import cmd_bench as bench
 
-    if args.fast:
-        from mabsense.fast.experiments.benchmark import KINDS
-
-        unknown = sorted(set(args.fast) - set(KINDS))
-        if unknown:
-            raise UsageError(f"--fast: unknown kind {unknown[0][:40]!r}; expected any of {KINDS}")
-    if args.beliefs is not None:
-        from mabsense.reference.limits import format_bytes, format_count, memory_limit
-
-        limit, _ = memory_limit(None)
-        need = args.beliefs * 36 * 8 * 4  # a Belief of 36 float64s and its copies
-        if need > limit:
-            raise UsageError(
-                f"--beliefs: {format_count(args.beliefs)} random beliefs of 36 cells need "
-                f"about {format_bytes(need)}; the limit is {format_bytes(limit)} (the smaller "
-                "of 2 GiB and the available memory)"
-            )
-    if args.exact or not args.fast:
-        from mabsense.reference import benchmark as exact_benchmark
-
-        print("exact reference: all six values of `mabsense exact` (median of 3 runs)")
-        print(tabulate(exact_benchmark.run(3), headers="keys", floatfmt=".3f"))
-        print()
-    if args.fast or not args.exact:
-        from mabsense.fast.experiments import benchmark as fast_benchmark
-
-        argv = [*args.fast] if args.fast else []
-        if args.beliefs is not None:
-            argv += ["--beliefs", str(args.beliefs)]
-        return fast_benchmark.main(argv)
-    return 0
+    return bench(args)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``reproduce``, ``report`` and ``bench`` to the ``mabsense`` parser."""
+    """Add ``reproduce``, ``report`` and ``bench`` to the ``mabsense`` parser, and the
+    ``--results`` options to ``certify`` (registered by mabsense.reference.certify.cli)."""
+    from mabsense.fast.experiments.bench.kinds import add_bench_options
+    from mabsense.fast.experiments.certify.cli import extend
+
     p = sub.add_parser("reproduce", help="run the paper's experiments and write the reports")
     p.add_argument("--full", action="store_true", help="the paper's sizes (1000 beliefs, T=1..6)")
     p.add_argument("--case", choices=("1", "2", "all"), default="all")
     p.add_argument("--horizons", type=horizons, help="e.g. 1-6 (default 1-5, --full 1-6)")
     p.add_argument("--beliefs", type=positive_int, help="per configuration (100, --full 1000)")
-    p.add_argument(
-        "--occupancy-beliefs",
-        type=nonnegative_int,
-        help="RTBSS with the occupancy bound on the first N beliefs of each configuration "
-        f"(default all; --full {FULL_OCCUPANCY_BELIEFS}: it costs more than all other planners)",
-    )
     p.add_argument("--seed", type=seed, default=2015, help="seed of the experiment (2015)")
     p.add_argument("--workers", type=positive_int, default=1, help="local processes (1)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
@@ -346,7 +404,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("bench", help="benchmarks of the exact reference and the fast planners")
-    p.add_argument("--exact", action="store_true", help="only the exact reference")
-    p.add_argument("--fast", nargs="*", metavar="KIND", help="only fast/ (kinds of the benchmark)")
-    p.add_argument("--beliefs", type=positive_int, help="beliefs for the RTBSS comparisons")
+    add_bench_options(p)
     p.set_defaults(run=cmd_bench)
+
+    extend(sub.choices["certify"])

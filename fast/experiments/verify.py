@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from mabsense.fast.experiments.reports import WALL_CLOCK
+from mabsense.fast.experiments.reports.sections import WALL_CLOCK
 
 __all__ = ["Table", "compare_reports", "main", "tables"]
 
@@ -105,10 +105,10 @@ def _theory_command(text: str) -> tuple[int, int] | None:
 def _rerun_cases(store_path: Path, folder: Path, workers: int) -> None:
     """The case experiments of ``reproduce --full`` (seed 2015), reported to ``folder``."""
     from mabsense.fast.experiments.cli import _report_meta
-    from mabsense.fast.experiments.plan import Plan, describe
-    from mabsense.fast.experiments.reports import write_reports
-    from mabsense.fast.experiments.runner import run_tasks
-    from mabsense.fast.experiments.store import DECISIONS, ResultStore
+    from mabsense.fast.experiments.paper.cases import write_reports
+    from mabsense.fast.experiments.runs.decisions import run_tasks
+    from mabsense.fast.experiments.runs.plan import Plan, describe
+    from mabsense.fast.experiments.runs.store import DECISIONS, ResultStore
 
     plan = Plan.make(full=True)
     store = ResultStore(store_path)

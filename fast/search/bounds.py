@@ -81,6 +81,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import (
     LazyBelief,
     _likelihoods,
@@ -107,7 +108,6 @@ from mabsense.fast.search.bound_registry import (
     BOUND_WHITTLE_K,
 )
 from mabsense.fast.search.whittle import WhittleState, one_step_bound, whittle_row
-from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief

@@ -63,6 +63,7 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import (
     LazyBelief,
     _likelihoods,
@@ -104,7 +105,6 @@ from mabsense.fast.search.tree import (
     record_graph,
 )
 from mabsense.fast.search.whittle import WhittleState, search_state
-from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief

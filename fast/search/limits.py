@@ -47,17 +47,11 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from mabsense.core import LimitError, format_bytes, format_count, memory_limit
 from mabsense.fast.search.bound_registry import bound_named
 from mabsense.fast.search.registry import SearchSize, entry_for
 from mabsense.fast.search.whittle import MAX_TREE_NODES
-from mabsense.reference.limits import (
-    LimitError,
-    belief_tree_size,
-    describe_tree,
-    format_bytes,
-    format_count,
-    memory_limit,
-)
+from mabsense.reference.limits import belief_tree_size, describe_tree
 
 if TYPE_CHECKING:
     from mabsense.fast.model.problem import FactoredProblem

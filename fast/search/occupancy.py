@@ -123,6 +123,7 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import (
     LazyBelief,
     _likelihoods,
@@ -131,7 +132,6 @@ from mabsense.fast.model.belief import (
     predicted_sensed,
 )
 from mabsense.fast.model.information import root_belief, sensing_information
-from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief

@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import Belief, check_belief, initial_belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.baselines import Greedy, Random
@@ -30,7 +31,6 @@ from mabsense.fast.search.decision import Decision
 from mabsense.fast.search.registry import Planner, entry_for, registered_planners
 from mabsense.fast.search.settings import POMCP, RTBSS, Anytime, Exhaustive, Index
 from mabsense.fast.search.whittle import whittle_bound, whittle_curve, whittle_point
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = [
     "POMCP",

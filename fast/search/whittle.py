@@ -85,6 +85,7 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import (
     LazyBelief,
     _likelihoods,
@@ -93,7 +94,6 @@ from mabsense.fast.model.belief import (
     predicted_sensed,
 )
 from mabsense.fast.model.information import TIE_TOLERANCE, sensing_information
-from mabsense.reference.value_iteration import check_horizon
 from mabsense.reference.whittle import GRID_POINTS, lambda_grid
 
 if TYPE_CHECKING:

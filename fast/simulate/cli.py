@@ -5,11 +5,16 @@
         --report closed.md --gif episode.gif --workers 2
 
 Every option is checked before the store is opened, so a bad option (steps < 1,
-an unknown planner, a GIF or report path that cannot be written, a problem file
-that does not parse) prints one line and exits with code 2 with the stored
-episodes untouched.  Episodes go to ``RESULTS/simulate.sqlite`` as they finish
-(module ``episodes``); a rerun of the same command computes only the missing ones.
-Ctrl-C stops the run and keeps what is stored (exit code 130).
+an unknown planner, a GIF, report or results path that cannot be written, a problem
+file that does not parse) prints one line and exits with code 2 with the stored
+episodes untouched.  So is a size: every planner at its horizon passes the size checks
+of ``mabsense plan`` (``fast.search.limits.check_search``, from the cell with the most
+actions: the largest search the mission can meet), and the episodes' records must fit
+in ``--max-memory`` (``episodes.check_episodes``: ``--steps`` and ``--episodes``).
+Episodes go to ``RESULTS/simulate.sqlite`` as they finish (module ``episodes``; a long
+episode in rows of bounded size); a rerun of the same command computes only the
+missing ones.  Ctrl-C stops the run within seconds with any ``--workers``, keeps what
+is stored and says how to resume (exit code 130).
 
 ``--planner`` and ``--compare`` take every registered planner (fast/search/registry.py)
 and each planner's settings flag is an option here, built as ``mabsense plan`` builds
@@ -24,15 +29,18 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mabsense.options import UsageError, positive_int
+from mabsense.options import (
+    EXIT_INTERRUPTED,
+    UsageError,
+    byte_size,
+    positive_int,
+    writable_folder,
+)
 
 if TYPE_CHECKING:
     from mabsense.reference.domains import Monitoring
 
 __all__ = ["register"]
-
-#: The exit code after Ctrl-C (128 + SIGINT), the shell's convention.
-EXIT_INTERRUPTED = 130
 #: Refuse exhaustive search above this many belief nodes per decision (default).
 DEFAULT_MAX_NODES = 10**8
 
@@ -93,22 +101,41 @@ def _writable(text: str | None, suffix: str, option: str) -> Path | None:
 
 
 def _check_tree(spec: Monitoring, settings: list[object], horizon: int, limit: int) -> None:
+    from mabsense.core import format_count
     from mabsense.fast.search.settings import Exhaustive
     from mabsense.reference.limits import belief_tree_size
 
     if not any(isinstance(s, Exhaustive) for s in settings):
         return
-    size = max(belief_tree_size(x, spec.actions, 2, horizon) for x in range(spec.cells))
+    size = max(
+        belief_tree_size(x, spec.actions, spec.observations, horizon, cap=limit)
+        for x in range(spec.cells)
+    )
     if size > limit:
         raise UsageError(
-            f"--horizon: about {size:.3g} belief nodes per exhaustive decision at horizon "
-            f"{horizon} (limit {limit:.3g}; raise it with --max-nodes, or use rtbss/pomcp)"
+            f"--horizon: more than {format_count(limit)} belief nodes per exhaustive decision "
+            f"at horizon {horizon} (raise it with --max-nodes, or use rtbss/pomcp)"
         )
 
 
+def _check_sizes(spec: Monitoring, settings: list[object], args: argparse.Namespace) -> None:
+    """Every planner at its horizon passes ``plan``'s size checks from the cell with the
+    most actions, and the episodes fit in memory (module docstring)."""
+    from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.fast.search.limits import check_search
+    from mabsense.fast.simulate.episodes import check_episodes
+
+    _check_tree(spec, settings, args.horizon, args.max_nodes)
+    widest = max(range(spec.cells), key=lambda x: len(spec.actions(x)))
+    problem = FactoredProblem.from_monitoring(spec.with_x0(widest))
+    for s in settings:
+        check_search(problem, s, args.horizon, max_nodes=args.max_nodes, max_memory=args.max_memory)
+    check_episodes(args.episodes, len(settings), args.steps, spec.cells, args.max_memory)
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """``mabsense simulate``: closed-loop episodes, stored, summarised, reported."""
-    from mabsense.fast.experiments.cli import portable_command
+    """``mabsense simulate``: parse, check the sizes and outputs, run (or resume), write."""
+    from mabsense.core import portable_command
     from mabsense.reference.problem_file import load
 
     names = _names(args)
@@ -120,7 +147,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     spec = load(args.problem)
     if gif is not None and spec.grid is None:
         raise UsageError("--gif: the problem is a graph, not a grid; there is no map to draw")
-    _check_tree(spec, settings, args.horizon, args.max_nodes)
+    _check_sizes(spec, settings, args)
+    results = writable_folder(args.results, "--results")
     meta = {
         "command": portable_command("mabsense simulate", args.argv),
         "problem": Path(args.problem).name,
@@ -128,7 +156,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "episodes": args.episodes,
         "seed": args.seed,
     }
-    records = _run(spec, settings, args, meta)
+    records = _run(spec, settings, args, meta, results)
+    if records is None:
+        return EXIT_INTERRUPTED
+    _write(records, args, spec, meta, gif, report)
+    return 0
+
+
+def _write(
+    records: list[dict],
+    args: argparse.Namespace,
+    spec: Monitoring,
+    meta: dict,
+    gif: Path | None,
+    report: Path | None,
+) -> None:
+    """The summary (or ``--json``) on stdout, then the GIF and the report."""
     if args.json:
         json.dump(_json(records), sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -143,13 +186,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from mabsense.fast.simulate.report import write_report
 
         print(f"wrote {write_report(records, meta, report)}", file=sys.stderr)
-    return 0
 
 
-def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, meta: dict) -> list:
-    from mabsense.fast.experiments.store import ResultStore
+def _run(
+    spec: Monitoring, settings: list[object], args: argparse.Namespace, meta: dict, results: Path
+) -> list | None:
+    """Run (or resume) the episodes into RESULTS/simulate.sqlite; the records, or None
+    after Ctrl-C (what is stored and how to resume printed)."""
+    import shlex
+
+    from mabsense.core import git_revision
+    from mabsense.fast.experiments.runs.runner import Interrupted
+    from mabsense.fast.experiments.runs.store import ResultStore
     from mabsense.fast.simulate import episodes as ep
-    from mabsense.reference.theory.report import git_revision
 
     config = ep.config_key("simulate", ep.problem_digest(spec), args.steps, args.seed)
     source = ep.SpecSource(spec)
@@ -158,7 +207,7 @@ def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, met
         ep.EpisodeJob(config, e, ep.episode_seed(args.seed, e), source, args.steps, planners)
         for e in range(args.episodes)
     ]
-    store = ResultStore(Path(args.results) / "simulate.sqlite")
+    store = ResultStore(results / "simulate.sqlite", holder=meta["command"])
     try:
         todo = ep.todo_jobs(store, jobs)
         print(
@@ -169,17 +218,25 @@ def _run(spec: Monitoring, settings: list[object], args: argparse.Namespace, met
         store.set_meta({config: meta})
         try:
             ep.run_jobs(
-                todo, store, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet
+                todo,
+                store,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                progress=not args.quiet,
+                restore_signals=False,  # mabsense.cli.main restores them in-process
             )
-        except KeyboardInterrupt:
+        except Interrupted:
             keys = store.keys(ep.KIND)
             done = sum(ep.job_done(keys, job) for job in jobs)
             print(
-                f"interrupted: {done} of {len(jobs)} episodes are stored in {store.path}; "
-                "rerun the command to resume",
+                f"mabsense simulate: interrupted; {done} of {len(jobs)} episodes are stored in "
+                f"{store.path}, none is lost",
                 file=sys.stderr,
             )
-            raise SystemExit(EXIT_INTERRUPTED) from None
+            print(
+                f"resume with: {shlex.join(['mabsense', 'simulate', *args.argv])}", file=sys.stderr
+            )
+            return None
         records = ep.select(store, jobs)
     finally:
         store.close()
@@ -250,6 +307,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=positive_int,
         default=DEFAULT_MAX_NODES,
         help=f"refuse exhaustive decisions above this many belief nodes ({DEFAULT_MAX_NODES:.0e})",
+    )
+    p.add_argument(
+        "--max-memory",
+        type=byte_size,
+        metavar="SIZE",
+        help="refuse searches and episodes estimated above this memory, e.g. 4G (default: the "
+        "smaller of 2G and the available memory)",
     )
     flags = add_planner_options(p, planner_flags(fields_only=True))
     p.set_defaults(run=cmd_simulate, planner_flags=flags)

@@ -18,36 +18,51 @@ every planner runs it with ``np.random.default_rng(episode seed)``
 (``loop.streams``), so a record depends on (problem, steps, seed, e, planner, T)
 only: the same records with one worker, N local processes or a Dask cluster
 (tests/test_simulate_cli.py compares them); only the wall-clock fields differ
-(:data:`CLOCK_KEYS`).
+(:data:`CLOCK_KEYS`).  The jobs run through the one task runner
+(fast/experiments/runs/runner.py: workers, Dask, progress, and Ctrl-C: exit within
+seconds, every finished episode kept).
+
+Pieces and sizes (issue 23 item 2).  An episode record is stored as a head (every
+field but the steps, and ``step_rows``) and its steps in rows of at most
+:data:`STEPS_PER_ROW` steps (keys ``KEY#0``, ``KEY#1``...), in one transaction, so no
+row grows with the episode (SQLite refuses rows above 1 GB) and a long episode is
+never one blob; :func:`select` joins them again.  :func:`check_episodes` refuses,
+before any work, episodes whose records would not fit in memory (they are all held
+for the summary and the report): STEP_MEMORY + STEP_MEMORY_PER_CELL * M bytes per
+step and planner of an M-cell problem (measured with tracemalloc on the 6 x 6 grid:
+tests/test_simulate_cli.py::test_step_memory_estimate_covers_a_record), and on disk
+STEP_DISK_PER_CELL * M + STEP_DISK bytes per step (its JSON text).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
-from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, is_dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from tqdm import tqdm
 
-from mabsense.fast.experiments.plan import Task
+from mabsense.fast.experiments.runs import runner
+from mabsense.fast.experiments.runs.plan import Task
 from mabsense.fast.search.registry import planner_label
 from mabsense.fast.simulate.loop import STEP_KEYS
 
 if TYPE_CHECKING:
-    from mabsense.fast.experiments.store import ResultStore
+    from mabsense.fast.experiments.runs.store import ResultStore
     from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.simulate.loop import Trajectory
     from mabsense.reference.domains import Monitoring
 
 __all__ = [
     "CLOCK_KEYS",
+    "STEPS_PER_ROW",
     "EpisodeJob",
     "PaperSource",
     "SpecSource",
+    "check_episodes",
     "config_key",
     "episode_json",
     "episode_seed",
@@ -65,6 +80,15 @@ __all__ = [
 
 #: Wall-clock fields of a record (the only ones that differ between runs).
 CLOCK_KEYS = ("seconds", "planner_seconds", "loop_seconds")
+#: Steps per stored row of an episode (module docstring).
+STEPS_PER_ROW = 1000
+#: Bytes per recorded step held in memory, besides STEP_MEMORY_PER_CELL per cell (the
+#: step's dict, its floats and the belief and truth lists; with a margin).
+STEP_MEMORY = 1200
+STEP_MEMORY_PER_CELL = 60
+#: Bytes per step on disk (its JSON text), besides STEP_DISK_PER_CELL per cell.
+STEP_DISK = 250
+STEP_DISK_PER_CELL = 25
 
 
 def episode_seed(*key: int) -> int:
@@ -110,7 +134,7 @@ class SpecSource:
 
 @dataclass(frozen=True)
 class PaperSource:
-    """Instance ``instance`` of a configuration of Section VI (fast/experiments/instances.py),
+    """Instance ``instance`` of a configuration of Section VI (reference/paper.py),
     drawn from ``fast.experiments.plan.instance_rng(seed, config, instance)``."""
 
     config: str
@@ -119,8 +143,7 @@ class PaperSource:
 
     def monitoring(self) -> Monitoring:
         """The exact instance."""
-        from mabsense.fast.experiments.instances import paper_instance
-        from mabsense.fast.experiments.plan import instance_rng
+        from mabsense.reference.paper import instance_rng, paper_instance
 
         return paper_instance(instance_rng(self.seed, self.config, self.instance), self.config)
 
@@ -219,6 +242,16 @@ def store_key(config: str, instance: int, horizon: int, planner: str) -> str:
     return f"{config}|{instance}|{horizon}|{planner}"
 
 
+def pieces(rec: dict) -> list[tuple[str, dict]]:
+    """The stored rows of one record: its head and its steps in rows of STEPS_PER_ROW."""
+    key = store_key(rec["config"], rec["instance"], rec["horizon"], rec["planner"])
+    steps = rec["steps"]
+    rows = [steps[i : i + STEPS_PER_ROW] for i in range(0, len(steps), STEPS_PER_ROW)]
+    head = {k: v for k, v in rec.items() if k != "steps"}
+    head["step_rows"] = len(rows)
+    return [(key, head), *((f"{key}#{k}", {"steps": row}) for k, row in enumerate(rows))]
+
+
 def _job_keys(job: EpisodeJob) -> list[str]:
     return [store_key(t.config, t.instance, t.horizons[0], t.planners[0]) for t in job.tasks()]
 
@@ -236,9 +269,18 @@ def todo_jobs(store: ResultStore, jobs: Sequence[EpisodeJob]) -> list[EpisodeJob
 
 
 def select(store: ResultStore, jobs: Sequence[EpisodeJob]) -> list[dict]:
-    """The records of these jobs (a store may hold more), in store key order."""
+    """The records of these jobs (a store may hold more), in store key order, each joined
+    from its stored rows (module docstring; a record of an older store is one row)."""
     wanted = {k for job in jobs for k in _job_keys(job)}
-    return [r for k, r in sorted(store.items(KIND).items()) if k in wanted]
+    rows = store.items(KIND)
+    out = []
+    for key in sorted(wanted & rows.keys()):
+        head = dict(rows[key])
+        n = head.pop("step_rows", None)
+        if n is not None:
+            head["steps"] = [s for k in range(n) for s in rows[f"{key}#{k}"]["steps"]]
+        out.append(head)
+    return out
 
 
 def warm(planners: Sequence[tuple[object, int]]) -> None:
@@ -249,33 +291,29 @@ def warm(planners: Sequence[tuple[object, int]]) -> None:
         warm_one(settings)
 
 
-def run_jobs(
-    todo: Sequence[EpisodeJob],
-    store: ResultStore,
-    *,
-    workers: int = 1,
-    scheduler: str | None = None,
-    progress: bool = True,
+def check_episodes(
+    episodes: int, planners: int, steps: int, cells: int, max_memory: int | None = None
 ) -> None:
-    """Run jobs and store their records as each finishes (progress with ETA on stderr).
+    """Refuse (``LimitError`` naming --steps or --episodes), before any work, episodes
+    whose records need more memory than ``max_memory`` (``mabsense.core.memory_limit``)."""
+    from mabsense.core import LimitError, format_bytes, format_count, memory_limit
 
-    ``workers`` > 1 uses local processes; ``scheduler`` (an address) a Dask
-    distributed cluster instead.  On Ctrl-C the pending jobs are cancelled and
-    the stored records stay; the KeyboardInterrupt propagates.
-    """
-    bar = tqdm(total=len(todo), desc="episodes", unit="episode", disable=not progress)
-    try:
-        for records in _execute(todo, workers, scheduler):
-            store.add_items(
-                KIND,
-                [
-                    (store_key(r["config"], r["instance"], r["horizon"], r["planner"]), r)
-                    for r in records
-                ],
-            )
-            bar.update()
-    finally:
-        bar.close()
+    per_step = STEP_MEMORY + STEP_MEMORY_PER_CELL * cells
+    one = steps * per_step * planners
+    limit, stated = memory_limit(max_memory)
+    if one > limit:
+        raise LimitError(
+            "--steps",
+            f"{format_count(steps)} steps of {planners} planner(s) need about "
+            f"{format_bytes(one)} of memory per episode; {stated}",
+        )
+    if episodes * one > limit:
+        raise LimitError(
+            "--episodes",
+            f"{format_count(episodes)} episodes of {format_count(steps)} steps and {planners} "
+            f"planner(s) need about {format_bytes(episodes * one)} of memory for their "
+            f"records; {stated}",
+        )
 
 
 def _planners(todo: Sequence[EpisodeJob]) -> list[tuple[object, int]]:
@@ -286,46 +324,35 @@ def _planners(todo: Sequence[EpisodeJob]) -> list[tuple[object, int]]:
     return list(seen.values())
 
 
-def _execute(todo: Sequence[EpisodeJob], workers: int, scheduler: str | None) -> Iterator[list]:
+def _name(job: EpisodeJob) -> str:
+    return f"episode {job.episode} of {job.config}"
+
+
+def run_jobs(
+    todo: Sequence[EpisodeJob],
+    store: ResultStore,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool = True,
+    restore_signals: bool = True,
+) -> None:
+    """Run jobs through the one runner and store their records as each finishes
+    (module docstring).  Raises ``runner.Interrupted`` after Ctrl-C (every finished
+    episode stored) and ``runner.TaskFailed`` when a job fails."""
     if not todo:
         return
-    planners = _planners(todo)
-    warm(planners)  # fills numba's on-disk cache once, before any worker loads it
-    if scheduler is not None:
-        yield from _execute_dask(todo, scheduler, planners)
-    elif workers > 1:
-        with ProcessPoolExecutor(
-            max_workers=workers, initializer=warm, initargs=(planners,)
-        ) as pool:
-            futures = [pool.submit(run_episode, job) for job in todo]
-            try:
-                for future in as_completed(futures):
-                    yield future.result()
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
-    else:
-        for job in todo:
-            yield run_episode(job)
+    work = runner.Work(run_episode, functools.partial(warm, _planners(todo)), _name, "episode")
 
+    def keep(records: list[dict]) -> None:
+        store.add_items(KIND, [row for r in records for row in pieces(r)])
 
-def _execute_dask(
-    todo: Sequence[EpisodeJob], scheduler: str, planners: list[tuple[object, int]]
-) -> Iterator[list]:
-    try:
-        from distributed import Client
-        from distributed import as_completed as dask_completed
-    except ImportError:
-        raise ValueError(
-            "scheduler: dask[distributed] is not installed (pip install 'mabsense[dask]')"
-        ) from None
-    with Client(scheduler) as client:
-        client.run(warm, planners)
-        futures = client.map(run_episode, list(todo), pure=False)
-        try:
-            for future in dask_completed(futures):
-                yield future.result()
-        except BaseException:
-            client.cancel(futures)
-            raise
+    runner.run(
+        todo,
+        work,
+        keep,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+        restore_signals=restore_signals,
+    )

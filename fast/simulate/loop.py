@@ -54,12 +54,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import Belief, _likelihoods, _posterior
 from mabsense.fast.model.information import binary_entropy, sensing_information
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.planners import plan, warm_up
 from mabsense.fast.search.registry import entry_for, planner_label
-from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

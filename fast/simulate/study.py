@@ -1,7 +1,7 @@
 """The paper's domain in closed loop: the study ``mabsense reproduce`` runs (issue 14).
 
 On the 6 x 6 grid, Case 1 and Case 2 with medium dynamics, episode i of a case is
-instance i of Section VI (fast/experiments/instances.py: x0, the prior and the
+instance i of Section VI (reference/paper.py: x0, the prior and the
 chains drawn from ``instance_rng(seed, case, i)``, the instances of
 ``reproduce``'s own experiments), its truth drawn from that prior, and every
 planner runs it from the same episode seed (common random numbers,
@@ -32,12 +32,19 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mabsense.fast.experiments.plan import CONFIG_ID
 from mabsense.fast.search.registry import planner_label
 from mabsense.fast.simulate import episodes as ep
 from mabsense.fast.simulate.summary import by_planner, mean_interval, paired, verdict
+from mabsense.reference.paper import CONFIG_ID
 
-__all__ = ["Study", "run_study", "write_study_report"]
+__all__ = [
+    "Study",
+    "check_study",
+    "report_hook",
+    "run_study",
+    "study_of",
+    "write_study_report",
+]
 
 #: The cases of the study and their names in the report.
 CASE_NAMES = {"1": "Case 1 (r_i stationary)", "2-medium": "Case 2, medium dynamics (r_i = w_i)"}
@@ -123,29 +130,52 @@ class Study:
         ]
 
 
+def study_of(args: argparse.Namespace) -> Study:
+    """The study of a ``mabsense reproduce`` run (its --full, --case, --seed): --episodes
+    episodes per case, else the study's default (20, --full 100) or --beliefs if that is
+    smaller.  ValueError naming a bad field."""
+    episodes = getattr(args, "episodes", None)
+    if episodes is None and args.beliefs is not None:  # a smaller run, a smaller study
+        episodes = min(args.beliefs, Study.make(full=args.full).episodes)
+    return Study.make(full=args.full, case=args.case, seed=args.seed, episodes=episodes)
+
+
+def check_study(study: Study, max_memory: int | None = None) -> None:
+    """Refuse, before any work, a study whose records would not fit in memory (all of
+    them are read for its report; fast/simulate/episodes.py ``check_episodes``)."""
+    from mabsense.reference.paper import CASES
+
+    cells = 36  # the paper's 6 x 6 grid (reference/paper.py)
+    if not set(study.cases) <= set(CASES):
+        raise ValueError(f"case: expected any of {sorted(CASES)}, got {list(study.cases)}")
+    episodes = study.episodes * len(study.cases)
+    ep.check_episodes(episodes, len(study_planners()), study.steps, cells, max_memory)
+
+
 def run_study(
     study: Study,
     results: str | Path,
-    folder: str | Path,
     *,
     command: str,
     workers: int = 1,
     scheduler: str | None = None,
     progress: bool = True,
     revision: str | None = None,
-) -> Path:
-    """Run (or resume) the study, store its episodes, write ``folder/closed_loop.md``.
+) -> None:
+    """Run (or resume) the study and store its episodes in RESULTS/closed_loop.sqlite
+    (:func:`write_study_report` writes its report from them).  Raises
+    ``runner.Interrupted`` after Ctrl-C, every finished episode stored.
 
     ``revision``: the git revision to record (default: the checkout's now; ``mabsense
     reproduce`` passes the one its run started at, before it wrote any report)."""
     import sys
 
-    from mabsense.fast.experiments.store import ResultStore
-    from mabsense.reference.theory.report import git_revision
+    from mabsense.core import git_revision
+    from mabsense.fast.experiments.runs.store import ResultStore
 
     start = time.perf_counter()
     jobs = study.jobs()
-    store = ResultStore(Path(results) / STORE_NAME)
+    store = ResultStore(Path(results) / STORE_NAME, holder=command)
     try:
         todo = ep.todo_jobs(store, jobs)
         print(
@@ -155,40 +185,18 @@ def run_study(
         )
         revision = revision or git_revision()
         store.set_meta({"study": study.describe(), "command": command, "revision": revision})
-        ep.run_jobs(todo, store, workers=workers, scheduler=scheduler, progress=progress)
+        ep.run_jobs(
+            todo,
+            store,
+            workers=workers,
+            scheduler=scheduler,
+            progress=progress,
+            restore_signals=False,  # the command exits next (mabsense.cli.main restores them)
+        )
     finally:
         store.close()
-    print(f"closed loop: {time.perf_counter() - start:.1f} s wall time", file=sys.stderr)
-    return write_study_report(results, folder)
-
-
-def reproduce_hook(
-    args: argparse.Namespace,
-    folder: Path,
-    *,
-    workers: int,
-    scheduler: str | None,
-    revision: str | None = None,
-) -> Path:
-    """The study of a ``mabsense reproduce`` run (its --full, --case, --seed, --results,
-    --quiet), reported to ``folder``: --episodes episodes per case, else the study's
-    default (20, --full 100) or --beliefs if that is smaller."""
-    from mabsense.fast.experiments.cli import portable_command
-
-    episodes = getattr(args, "episodes", None)
-    if episodes is None and args.beliefs is not None:  # a smaller run, a smaller study
-        episodes = min(args.beliefs, Study.make(full=args.full).episodes)
-    study = Study.make(full=args.full, case=args.case, seed=args.seed, episodes=episodes)
-    return run_study(
-        study,
-        args.results,
-        folder,
-        command=portable_command("mabsense reproduce", args.argv),
-        workers=workers,
-        scheduler=scheduler,
-        progress=not args.quiet,
-        revision=revision,
-    )
+    if todo:
+        print(f"closed loop: {time.perf_counter() - start:.1f} s wall time", file=sys.stderr)
 
 
 def report_hook(results: str | Path, folder: Path) -> list[Path]:
@@ -200,7 +208,7 @@ def report_hook(results: str | Path, folder: Path) -> list[Path]:
 
 def write_study_report(results: str | Path, folder: str | Path) -> Path:
     """Write ``folder/closed_loop.md`` from the stored episodes of the last study run."""
-    from mabsense.fast.experiments.store import ResultStore
+    from mabsense.fast.experiments.runs.store import ResultStore
 
     store = ResultStore(Path(results) / STORE_NAME, readonly=True)
     try:

@@ -8,11 +8,11 @@
   with the slow and the fast dynamics.
 
 The paper's instances (Section VI) are the random ones of
-``fast/experiments/instances.py``: ``paper_instance(np.random.default_rng(0), case)`` on
+``reference/paper.py``: ``paper_instance(np.random.default_rng(0), case)`` on
 the 6 x 6 grid with q_minus = q_plus = 0.05 and gamma = 0.95, case ``"1"``,
 ``"2-medium"``, ``"2-slow"`` or ``"2-fast"``; with seed 0 the agent starts in cell 30
 (row 5, column 0).  They are tests/problems/paper_6x6_case1.json and
-paper_6x6_case2_medium.json, written by ``python -m mabsense.fast.experiments.instances
+paper_6x6_case2_medium.json, written by ``python -m mabsense.reference.paper
 1 0 ...`` (and ``2-medium 0``).  ``instance=k`` picks another instance of the same case,
 ``paper_instance(np.random.default_rng(k), case)`` (it does not seed episodes: that is
 ``reset(seed=...)``).
@@ -27,8 +27,8 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from mabsense.fast.experiments.instances import CASES, paper_instance
 from mabsense.gym.env import MonitoringEnv
+from mabsense.reference.paper import CASES, paper_instance
 
 __all__ = ["PAPER_IDS", "make_paper_env", "register_envs"]
 

@@ -31,7 +31,7 @@ What "certified" means here, by method:
 
 The optimal set is {a : Q_hi(a) >= value - tolerance} with ``tolerance`` = 1e-9 nats by
 default, the agreement tolerance of the benchmarks (``AGREE_TOL`` of
-fast/experiments/certified.py: an action agrees when Q*(b, a) >= V* - 1e-9); with
+fast/experiments/bench/certified.py: an action agrees when Q*(b, a) >= V* - 1e-9); with
 ``gap`` = 0 it is {a : Q*(a) >= V* - 1e-9}.  Near-ties closer than the tolerance count
 as optimal, as float rounding cannot order them.
 """
@@ -44,9 +44,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mabsense
+from mabsense.core import check_horizon
 from mabsense.interop.cells import observation_count
 from mabsense.reference.limits import belief_tree_size
-from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief

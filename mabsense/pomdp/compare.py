@@ -24,15 +24,15 @@ often the chosen action is optimal by exhaustive search (Q*(b, a) >= V* - 1e-9, 
 benchmarks' tolerance), the mean loss V* - Q*(b, a) in nats, and how often the pomdp-py
 planner chose the same action as mabsense's POMCP.  Both UCB rules are UCB1 (pomdp-py:
 c sqrt(ln(N + 1) / n); mabsense: c sqrt(ln N / n)); pomdp-py keeps values in float32.
-The numba kernels are compiled before timing.  :func:`bench` returns the rows, for
-``mabsense bench``.
+The numba kernels are compiled before timing.  The comparison itself is a benchmark
+kind, ``mabsense bench --fast pomdp`` (fast/experiments/bench/pomdp.py ``bench``, the
+rows); this module holds :func:`decide` and the command line.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import statistics
 import sys
 import time
 from collections.abc import Sequence
@@ -42,15 +42,13 @@ import numpy as np
 import pomdp_py
 from tabulate import tabulate
 
-import mabsense
-from mabsense.fast.experiments.instances import CASES, paper_instance
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
-from mabsense.interop.oracle import OPTIMAL_TOLERANCE
 from mabsense.options import EXIT_BAD_INPUT, Parser, UsageError, one_line, positive_int, seed
 from mabsense.pomdp.models import make_agent, root_values
+from mabsense.reference.paper import CASES
 
-__all__ = ["PLANNERS", "PomdpDecision", "bench", "decide", "main", "random_beliefs"]
+__all__ = ["PLANNERS", "PomdpDecision", "decide", "main"]
 
 #: The pomdp-py planners :func:`decide` runs.
 PLANNERS = ("pouct", "pomcp")
@@ -113,59 +111,6 @@ def decide(
     )
 
 
-def random_beliefs(problem: FactoredProblem, n: int, rng: np.random.Generator) -> list[Belief]:
-    """n beliefs with x uniform over the cells and P(Y_i = 1) ~ U[0, 1] (the benchmarks')."""
-    m = problem.cells
-    return [Belief(int(rng.integers(m)), rng.uniform(0.0, 1.0, m)) for _ in range(n)]
-
-
-def bench(
-    seed: int = 0,
-    *,
-    case: str = "1",
-    horizon: int = 4,
-    budgets: Sequence[int] = (1000, 10_000),
-    beliefs: int = 20,
-    exploration: float = 1.0,
-) -> list[Row]:
-    """The comparison's rows (module docstring)."""
-    problem = FactoredProblem.from_monitoring(paper_instance(np.random.default_rng(seed), case))
-    points = random_beliefs(problem, beliefs, np.random.default_rng(seed + 1))
-    mabsense.warm_up(mabsense.POMCP(8))
-    mabsense.warm_up(mabsense.Exhaustive())
-    judged = [mabsense.plan(mabsense.Exhaustive(), problem, b, horizon) for b in points]
-    rows = []
-    for n in budgets:
-        chosen: dict[str, list[int]] = {}
-        speed: dict[str, list[float]] = {}
-        for i, b in enumerate(points):
-            stream = [seed, n, i]  # each planner its own generator, from the same seed
-            settings = mabsense.POMCP(n, exploration)
-            d = mabsense.plan(settings, problem, b, horizon, rng=np.random.default_rng(stream))
-            chosen.setdefault("mabsense POMCP", []).append(d.action)
-            speed.setdefault("mabsense POMCP", []).append(n / d.seconds)
-            for planner in PLANNERS:
-                rng = np.random.default_rng(stream)
-                p = decide(problem, b, horizon, n, rng, exploration=exploration, planner=planner)
-                name = f"pomdp-py {planner.upper()}"
-                chosen.setdefault(name, []).append(p.action)
-                speed.setdefault(name, []).append(p.simulations / p.seconds)
-        for name, actions in chosen.items():
-            losses = [e.value - e.q_values[a] for e, a in zip(judged, actions, strict=True)]
-            same = [a == m for a, m in zip(actions, chosen["mabsense POMCP"], strict=True)]
-            rows.append(
-                {
-                    "planner": name,
-                    "simulations": n,
-                    "sims/s median": statistics.median(speed[name]),
-                    "optimal": f"{sum(x <= OPTIMAL_TOLERANCE for x in losses)}/{len(losses)}",
-                    "mean loss (nats)": statistics.fmean(losses),
-                    "same action as mabsense POMCP": f"{sum(same)}/{len(same)}",
-                }
-            )
-    return rows
-
-
 def _exploration(text: str) -> float:
     """An argparse type: a finite number >= 0 (nats)."""
     try:
@@ -196,6 +141,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as error:
         print(f"{parser.prog}: {one_line(str(error))}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    from mabsense.fast.experiments.bench.pomdp import bench
+
     start = time.perf_counter()
     rows = bench(
         args.seed,

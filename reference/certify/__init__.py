@@ -16,9 +16,15 @@ cannot), ``certificate`` (a decision's certificate) and ``cli`` (``mabsense cert
 The floats here are the ends of enclosures, never approximations of exact values:
 each one is proven below or above its exact number (``rounding``), so every
 statement a certificate makes holds for the exact values of reference/.
+
+Importing this package installs numba's cache folder (``mabsense.numba_cache``), as
+``mabsense.fast`` does: the kernels here share the project's keyed cache.
 """
 
+from mabsense import numba_cache as _numba_cache
 from mabsense._lazy import lazy_exports
+
+_numba_cache.install()
 
 _EXPORTS = {
     "Certificate": "mabsense.reference.certify.certificate",

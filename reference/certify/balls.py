@@ -24,9 +24,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.certify.model import rest_powers, sense_powers
 from mabsense.reference.domains import Monitoring, chain_kernel
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = ["BallSearch", "CellsBallSearch", "ball_q_values", "ball_search"]
 

@@ -42,6 +42,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.certify.exact_mode import (
     BOUND_NAMES,
     ExactModeUnavailable,
@@ -53,7 +54,6 @@ from mabsense.reference.certify.model import IntervalModel, interval_model
 from mabsense.reference.certify.rounding import arb_bounds
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.exact import InfoNumber, compare
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = [
     "BALL_PRECISIONS",

@@ -1,12 +1,17 @@
-"""``mabsense certify``: certified enclosures of one decision, or of stored experiments.
+"""``mabsense certify PROBLEM.json --horizon T``: certified enclosures of one decision.
 
-* ``certify PROBLEM.json --horizon T [--json] [--bounds]``: enclosures of V*(b0) and of
-  every root Q*(b0, a), each at most 1e-12 nats wide, and the certified optimal set
-  (module ``certificate``); ``--bounds`` adds the RTBSS root bounds and their verdicts.
-* ``certify --results DIR``: certify the stored decisions of ``mabsense reproduce``
-  and write the certified report (fast/experiments/certify.py).
-* ``certify --results DIR --counterexamples``: search the stored run for certified
-  greedy-bound counterexamples at the paper's size (reference/theory/paper_size.py).
+``certify PROBLEM.json --horizon T [--json] [--bounds]``: enclosures of V*(b0) and of
+every root Q*(b0, a), each at most 1e-12 nats wide, and the certified optimal set
+(module ``certificate``); ``--bounds`` adds the RTBSS root bounds and their verdicts.
+This module registers the ``certify`` subcommand with these options; the experiments
+extend it with ``--results DIR`` (certify a stored run, and ``--counterexamples``:
+fast/experiments/certify/cli.py), since the exact oracle imports nothing from the fast
+half (tests/test_layers.py).
+
+Before any work the belief tree is sized in closed form, saturating at ``--max-nodes``
+(``reference.limits.belief_tree_size``), so ``-T 1000000000`` is refused at once; the
+first call after an install or an edit says on stderr that it is compiling the numba
+kernels (``mabsense.numba_cache.announce``).
 
 ``--json`` prints one object: ``V_star`` and every ``q_values[cell]`` as
 ``{"lo": float, "hi": float}`` (each float printed exactly, so lo <= value <= hi holds
@@ -27,40 +32,64 @@ import sys
 
 from mabsense.options import UsageError, positive_int
 
-__all__ = ["DEFAULT_MAX_NODES", "register"]
+__all__ = ["DEFAULT_MAX_NODES", "cmd_certify", "register"]
 
 #: ``mabsense certify`` refuses belief trees estimated above this (T = 7 on 6 x 6 passes).
 DEFAULT_MAX_NODES = 20_000_000
 
 
-def _certify_file(args: argparse.Namespace) -> int:
+def check_size(spec: object, horizon: int, max_nodes: int) -> int:
+    """Refuse a belief tree estimated above ``max_nodes`` (``LimitError`` naming the
+    horizon), in closed form and saturating, so any horizon is answered at once."""
+    from mabsense.core import LimitError, format_count
+    from mabsense.reference.limits import belief_tree_size, describe_tree
+
+    z = spec.observations
+    size = belief_tree_size(spec.x0, spec.actions, z, horizon, cap=max_nodes)
+    if size > max_nodes:
+        estimate = describe_tree(spec.x0, spec.actions, z, horizon, size, max_nodes)
+        raise LimitError(
+            "horizon",
+            f"instance too large to certify: {estimate} belief nodes at T={horizon} "
+            f"(limit {format_count(max_nodes)}; raise it with --max-nodes)",
+        )
+    return size
+
+
+def cmd_certify(args: argparse.Namespace) -> int:
+    """``mabsense certify PROBLEM.json -T T``: parse, check the size, certify, print."""
+    from mabsense.numba_cache import announce
     from mabsense.reference.certify.certificate import certify, check_bounds_apply, warm_up
     from mabsense.reference.certify.exact_mode import BOUND_NAMES
     from mabsense.reference.certify.model import MAX_CELLS
-    from mabsense.reference.limits import belief_tree_size
     from mabsense.reference.problem_file import load
 
+    if args.problem is None:
+        raise UsageError("give a problem file")
     if args.horizon is None:
         raise UsageError("--horizon is required with a problem file")
     spec = load(args.problem)
     if spec.cells > MAX_CELLS:
         raise UsageError(f"grid: {spec.cells} cells; certification handles at most {MAX_CELLS}")
-    size = belief_tree_size(spec.x0, spec.actions, spec.observations, args.horizon)
-    if size > args.max_nodes:
-        raise UsageError(
-            f"instance too large: about {size:.3g} belief nodes at horizon {args.horizon} "
-            f"(limit {args.max_nodes:.3g}; raise it with --max-nodes)"
-        )
+    check_size(spec, args.horizon, args.max_nodes)
     if args.bounds:
         check_bounds_apply(spec)
+    kernels = ["mabsense.reference.certify.kernels"]
+    announce([*kernels, "mabsense.reference.certify.cells"] if not spec.is_binary else kernels)
     warmup = warm_up(general=not spec.is_binary)
     cert = certify(spec, args.horizon, BOUND_NAMES if args.bounds else ())
+    _print(args, spec, cert, warmup)
+    return 0
+
+
+def _print(args: argparse.Namespace, spec: object, cert: object, warmup: float) -> None:
+    """The certificate as one JSON object (``--json``) or as a table."""
     if args.json:
         out = cert.to_json()
         out["warmup_seconds"] = warmup
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
-        return 0
+        return
     from tabulate import tabulate
 
     print(f"{args.problem}: horizon T={args.horizon}, start cell {spec.x0}, method {cert.method}")
@@ -92,36 +121,11 @@ def _certify_file(args: argparse.Namespace) -> int:
     for name, b in cert.bounds.items():
         print(f"root bound {name}: [{b.value.lo!r}, {b.value.hi!r}]  {b.verdict} V* ({b.how})")
     print(f"certified in {cert.seconds:.3f} s (numba warm-up {warmup:.1f} s apart)")
-    return 0
-
-
-def cmd_certify(args: argparse.Namespace) -> int:
-    """``mabsense certify``: one problem file, or the stored results of a run."""
-    if (args.problem is None) == (args.results is None):
-        raise UsageError("give a problem file or --results DIR (not both)")
-    if args.problem is not None:
-        for option in ("counterexamples", "sample", "workers", "scheduler", "reports", "out"):
-            if getattr(args, option) not in (None, False):
-                raise UsageError(f"--{option} applies to --results, not to a problem file")
-        return _certify_file(args)
-    if args.horizon is not None or args.json or args.bounds:
-        raise UsageError("--horizon, --json and --bounds apply to a problem file")
-    if args.counterexamples:
-        for option in ("sample", "workers", "scheduler", "reports"):
-            if getattr(args, option) is not None:
-                raise UsageError(f"--{option} does not apply to --counterexamples")
-        from mabsense.reference.theory.paper_size import cmd_search
-
-        return cmd_search(args)
-    if args.out is not None:
-        raise UsageError("--out applies to --counterexamples")
-    from mabsense.fast.experiments.certify import cmd_certify_results
-
-    return cmd_certify_results(args)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``certify`` to the ``mabsense`` parser."""
+    """Add ``certify`` (a problem file) to the ``mabsense`` parser; the experiments add
+    ``--results`` to it (fast/experiments/certify/cli.py)."""
     p = sub.add_parser(
         "certify", help="certified enclosures of V* and Q* (a problem file or stored results)"
     )
@@ -135,20 +139,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DEFAULT_MAX_NODES,
         help=f"refuse belief trees estimated above this (default {DEFAULT_MAX_NODES})",
     )
-    p.add_argument("--results", help="certify the stored decisions of this results folder")
-    p.add_argument(
-        "--sample",
-        type=positive_int,
-        help="random beliefs per configuration certified at T >= 5 (default 100)",
-    )
-    p.add_argument("--workers", type=positive_int, help="local processes (1)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
-    p.add_argument("--reports", help="folder of the certified report (default: as reproduce)")
-    p.add_argument(
-        "--counterexamples",
-        action="store_true",
-        help="search the stored run for certified greedy-bound counterexamples (theory)",
-    )
-    p.add_argument("--out", help="folder of the counterexample files (with --counterexamples)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=cmd_certify)

@@ -28,9 +28,9 @@ from collections.abc import Hashable
 from dataclasses import dataclass
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.exact import InfoNumber, fresh_basis, max_with_ties
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = [
     "BOUND_NAMES",

@@ -26,9 +26,9 @@ from typing import NamedTuple
 import networkx as nx
 import numpy as np
 
+from mabsense.core import check_horizon
 from mabsense.reference.certify.rounding import arb_bounds, fraction_bounds
 from mabsense.reference.domains import Matrix, Monitoring
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = [
     "MAX_CELLS",

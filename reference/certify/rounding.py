@@ -64,8 +64,6 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-import mabsense.fast  # noqa: F401  (points numba's kernel cache at the project's folder)
-
 __all__ = [
     "LN2",
     "add_dn",

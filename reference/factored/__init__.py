@@ -9,8 +9,8 @@ information number: the same numbers as the joint reference, without its
 Modules: ``model`` (FactoredModel, FactoredBelief), ``value_iteration``
 (eq. 3: FactoredSolver, solve), ``relaxations`` (eq. 6: bounds; the Lagrangian
 bound of reference/whittle.py at any factored belief), ``limits``
-(closed-form tree sizes), ``command`` (``mabsense exact`` in factored mode),
-``benchmark`` (``mabsense bench --fast factored``).
+(closed-form tree sizes), ``command`` (``mabsense exact`` in factored mode).  Its
+benchmark is ``mabsense bench --fast factored`` (fast/experiments/bench/factored.py).
 
     from mabsense.reference.factored import FactoredModel, solve
     model = FactoredModel.from_monitoring(spec)          # or .from_momdp(momdp)

@@ -33,9 +33,9 @@ from __future__ import annotations
 from collections.abc import Hashable
 from math import comb
 
+from mabsense.core import check_horizon
 from mabsense.reference.factored.model import FactoredModel
 from mabsense.reference.limits import belief_tree_size
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = ["greedy_tree_size", "relaxed_tree_size", "tree_size", "tree_sizes"]
 

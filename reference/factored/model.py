@@ -34,11 +34,11 @@ from dataclasses import dataclass
 from fractions import Fraction
 from functools import cached_property
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.model import MOMDP
 from mabsense.reference.relaxations import RELAXED_STATE
-from mabsense.reference.value_iteration import check_horizon
 from mabsense.reference.whittle import (
     Arm,
     NotDecomposable,

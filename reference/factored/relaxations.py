@@ -15,11 +15,11 @@ import dataclasses
 from collections.abc import Hashable
 from dataclasses import dataclass, field
 
+from mabsense.core import check_horizon
 from mabsense.reference.exact import InfoNumber, compare, fresh_basis
 from mabsense.reference.factored.limits import tree_sizes
 from mabsense.reference.factored.model import FactoredBelief, FactoredModel
 from mabsense.reference.factored.value_iteration import FactoredSolver, Tables
-from mabsense.reference.value_iteration import check_horizon
 from mabsense.reference.whittle import VARIANTS, LagrangianMinimum, LagrangianRelaxation
 
 __all__ = ["NAMES", "FactoredBounds", "bounds", "lagrangian_minimum", "lagrangian_relaxation"]

@@ -29,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Hashable
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.exact import (
     ZERO,
     InfoNumber,
@@ -38,7 +39,7 @@ from mabsense.reference.exact import (
     max_with_ties,
 )
 from mabsense.reference.factored.model import FactoredBelief, FactoredModel
-from mabsense.reference.value_iteration import Solution, check_horizon
+from mabsense.reference.value_iteration import Solution
 from mabsense.reference.whittle import Arm
 
 __all__ = ["ArmTable", "FactoredSolver", "Tables", "solve"]

@@ -42,12 +42,12 @@ from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
+from mabsense.core import check_horizon
 from mabsense.reference.belief import Belief, initial_belief, predict, successors
 from mabsense.reference.exact import InfoNumber
 from mabsense.reference.information import entropy, mutual_information
 from mabsense.reference.model import MOMDP
 from mabsense.reference.relaxations import relaxed_belief, universal_relaxation
-from mabsense.reference.value_iteration import check_horizon
 
 __all__ = [
     "REQUIREMENTS",

@@ -1,5 +1,10 @@
 """Certified greedy-bound counterexamples at the paper's size (6 x 6, Section VI).
 
+The search reads the records of a stored run (``mabsense certify --results DIR
+--counterexamples``, fast/experiments/certify/counterexamples.py, opens the store and
+calls :func:`search`); the instances are the paper's (reference/paper.py), drawn from the
+run's seed.
+
 The paper claims V* <= V_u^{pi_G} and V* <= V_k^{pi_G} (Proposition 1 and eq. 6; the
 claims ``valid_bound_u`` and ``valid_bound_k`` of module ``counterexamples``, with
 k = T - 1, i.e. the action set F^T({x0})).  The exact reference refutes them on 2 and
@@ -38,11 +43,9 @@ proofs_check/test_certify_counterexamples.py re-verifies every stored file, and
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
 import json
-import sys
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -60,7 +63,6 @@ __all__ = [
     "candidates",
     "check",
     "child_problem",
-    "cmd_search",
     "report_lines",
     "search",
     "verify",
@@ -130,8 +132,7 @@ def candidates(
     records: Sequence[dict], seed: int, configs: Sequence[str], beliefs: int
 ) -> Iterator[Candidate]:
     """The float detections' roots and children, then the sweep (module docstring)."""
-    from mabsense.fast.experiments.instances import paper_instance
-    from mabsense.fast.experiments.plan import instance_rng
+    from mabsense.reference.paper import instance_rng, paper_instance
 
     def instance(config: str, i: int) -> Monitoring:
         return paper_instance(instance_rng(seed, config, i), config)
@@ -298,24 +299,6 @@ def search(
     summary = {"tried": tried, "stored": stored, "seed": seed, "configs": list(configs)}
     (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
-
-
-def cmd_search(args: argparse.Namespace) -> int:
-    """``mabsense certify --results DIR --counterexamples [--out FOLDER]``."""
-    from mabsense.fast.experiments.store import stored_run
-
-    plan, records, meta = stored_run(args.results)
-    folder = Path(args.out) if args.out else DEFAULT_FOLDER
-    summary = search(
-        records, plan.seed, plan.configs, plan.beliefs, folder, progress=not args.quiet
-    )
-    summary["command"] = "mabsense certify --results RESULTS --counterexamples"
-    summary["records"] = {"command": meta.get("command"), "revision": meta.get("revision")}
-    (folder / "search.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    for key, counts in sorted(summary["tried"].items()):
-        print(f"{key}: {counts['certified']} certified of {counts['tried']} tried", file=sys.stderr)
-    print(f"stored {len(summary['stored'])} counterexamples in {folder}")
-    return 0
 
 
 def _gap_text(notes: dict) -> str:

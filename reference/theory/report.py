@@ -16,7 +16,6 @@ number in it is typed by hand.
 from __future__ import annotations
 
 import itertools
-import subprocess
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -26,6 +25,7 @@ import numpy as np
 from tabulate import tabulate
 from tqdm import tqdm
 
+from mabsense.core import git_revision
 from mabsense.reference.exact import compare
 from mabsense.reference.relaxations import Bounds, bounds
 from mabsense.reference.theory.counterexamples import CLAIMS, Counterexample, check_instance, store
@@ -37,7 +37,7 @@ from mabsense.reference.theory.random_problems import (
     random_monitoring,
 )
 
-__all__ = ["ClaimResult", "git_revision", "run_checks", "write_report"]
+__all__ = ["ClaimResult", "run_checks", "write_report"]
 
 #: The populations of Case 1 instances on which the greedy claims are tested.
 #: Each satisfies Properties 1-3 with a factored prior (the claims' premise).
@@ -324,27 +324,6 @@ def run_checks(
     results += check_lagrangian(rng_lagrangian, instances, show)
     results += check_occupancy(seed, instances, folder, show)
     return results
-
-
-def _git(*args: str) -> str:
-    """The output of a git command in the package's checkout."""
-    here = Path(__file__).resolve().parent
-    done = subprocess.run(["git", *args], capture_output=True, text=True, check=True, cwd=here)
-    return done.stdout.strip()
-
-
-def git_revision() -> str:
-    """The short git revision of the package's checkout, or 'unknown'; with -dirty when a
-    tracked file outside reports/ differs from it (the generated reports do not count: a
-    run that writes one report must not mark the next report of the same run dirty)."""
-    try:
-        rev = _git("rev-parse", "--short", "HEAD")
-        dirty = _git(
-            "status", "--porcelain", "--untracked-files=no", "--", ":/", ":(top,exclude)reports"
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-    return rev + ("-dirty" if dirty else "")
 
 
 def _summary(results: list[ClaimResult]) -> list[str]:

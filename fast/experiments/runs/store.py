@@ -44,14 +44,14 @@ import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from mabsense.fast.experiments.plan import (
-    CONFIGS,
+from mabsense.fast.experiments.runs.plan import (
     Plan,
     Task,
     from_description,
     planner_names,
     tasks,
 )
+from mabsense.reference.paper import CONFIGS
 
 try:
     import fcntl
@@ -61,11 +61,14 @@ except ImportError:  # not POSIX: the PID-file lock of StoreLock
 __all__ = [
     "DECISIONS",
     "FORMAT",
+    "OCCUPANCY",
     "RECORD_FIELDS",
     "ResultStore",
     "StoreBusy",
     "StoreError",
     "StoreLock",
+    "occupancy_key",
+    "reports_folder",
     "stored_run",
     "validate_plan",
 ]
@@ -74,6 +77,9 @@ __all__ = [
 FORMAT = {"name": "mabsense-results", "version": 1}
 #: The kind of the records of ``mabsense reproduce``.
 DECISIONS = "decisions"
+#: The kind of the exact occupancy brackets a run's first instances carry
+#: (fast/experiments/runs/occupancy.py), keyed ``config|instance|horizon``.
+OCCUPANCY = "occupancy"
 #: Fields every decision record has, with their JSON types (runner._record).
 RECORD_FIELDS: dict[str, tuple[type, ...]] = {
     "config": (str,),
@@ -186,8 +192,11 @@ class StoreLock:
         self._fd = fd
         return True
 
-    def acquire(self, store: Path, wait: float = 0.0) -> None:
-        """Take the lock, waiting up to ``wait`` seconds; else raise :class:`StoreBusy`."""
+    def acquire(
+        self, store: Path, wait: float = 0.0, field: str = "results", option: str = "--results"
+    ) -> None:
+        """Take the lock, waiting up to ``wait`` seconds; else raise :class:`StoreBusy`
+        (its message names ``field``, and ``option`` as the way out)."""
         key = str(self.path.resolve())
         deadline = time.monotonic() + wait
         while True:
@@ -197,8 +206,8 @@ class StoreLock:
             if time.monotonic() >= deadline:
                 who = "this process" if key in _HELD else self._holder_text()
                 raise StoreBusy(
-                    f"results: {_show(store)} is in use by {who}; wait for it to finish or "
-                    "use another --results folder"
+                    f"{field}: {_show(store)} is in use by {who}; wait for it to finish or "
+                    f"use another {option} folder"
                 )
             time.sleep(min(0.2, max(deadline - time.monotonic(), 0.01)))
 
@@ -224,6 +233,9 @@ def validate_plan(data: object, where: str) -> Plan:
         "pomcp_budgets": lambda v: isinstance(v, list) and all(_positive(n) for n in v),
         "seed": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
     }
+    occupancy = data.get("occupancy", 0)
+    if not isinstance(occupancy, int) or isinstance(occupancy, bool) or occupancy < 0:
+        raise StoreError(f"results: {where}: the stored plan's 'occupancy' is malformed")
     for key, ok in shapes.items():
         if key not in data:
             raise StoreError(f"results: {where}: the stored plan has no {key!r}")
@@ -243,7 +255,9 @@ class ResultStore:
     for this writer (module docstring); ``readonly=True`` opens an existing store
     without lock or writes.  ``holder`` is the command recorded in the lock file,
     ``wait`` how long to wait for another writer.  Raises :class:`StoreError`
-    (a ``ValueError``, exit code 2) for a damaged, foreign or busy store.
+    (a ``ValueError``, exit code 2) for a damaged, foreign or busy store; its
+    message names ``field`` (the store's role: ``results``, ``certificates``) and
+    says how to get past it (``remedy``).
 
     The first run with records binds the store to its plan and seed
     (:meth:`claim`, :meth:`check_seed`); a later run of another plan or seed is
@@ -257,20 +271,23 @@ class ResultStore:
         readonly: bool = False,
         holder: str = "",
         wait: float = 0.0,
+        field: str = "results",
+        remedy: str = "use another --results folder",
     ) -> None:
         self.path = Path(path)
         self.readonly = readonly
+        self.field, self.remedy = field, remedy
         self.lock: StoreLock | None = None
         self.db: sqlite3.Connection | None = None
         self._items = False
         folder = self.path.parent
         if self.path.is_dir():
-            raise StoreError(f"results: {_show(self.path)} is a folder, not a result store")
+            raise StoreError(f"{field}: {_show(self.path)} is a folder, not a result store")
         if folder.exists() and not folder.is_dir():
-            raise StoreError(f"results: {_show(folder)} is a file, not a folder")
+            raise StoreError(f"{field}: {_show(folder)} is a file, not a folder")
         if readonly:
             if not self.path.exists():
-                raise StoreError(f"results: no result store {_show(self.path)}")
+                raise StoreError(f"{field}: no result store {_show(self.path)}")
             try:
                 self._connect(readonly=True)
             except BaseException:
@@ -281,10 +298,11 @@ class ResultStore:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise StoreError(
-                f"results: cannot create the folder {_show(folder)}: {error.strerror}"
+                f"{field}: cannot create the folder {_show(folder)}: {error.strerror}"
             ) from None
         self.lock = StoreLock(self.path.with_name(self.path.name + ".lock"), holder)
-        self.lock.acquire(self.path, wait)
+        option = "--results"
+        self.lock.acquire(self.path, wait, field, option)
         try:
             if not self.path.exists():
                 self._create()
@@ -315,8 +333,8 @@ class ResultStore:
 
     def _damaged(self, why: str) -> StoreError:
         return StoreError(
-            f"results: {_show(self.path)} {why}; it was left unchanged (move it away, or use "
-            "another --results folder)"
+            f"{self.field}: {_show(self.path)} {why}; it was left unchanged (move it away, or "
+            f"{self.remedy})"
         )
 
     def _connect(self, readonly: bool) -> None:
@@ -324,7 +342,9 @@ class ResultStore:
             with self.path.open("rb") as f:
                 header = f.read(len(_SQLITE_HEADER))
         except OSError as error:
-            raise StoreError(f"results: cannot read {_show(self.path)}: {error.strerror}") from None
+            raise StoreError(
+                f"{self.field}: cannot read {_show(self.path)}: {error.strerror}"
+            ) from None
         if not header:
             raise self._damaged("is empty, not a result store")
         if header != _SQLITE_HEADER:
@@ -343,9 +363,9 @@ class ResultStore:
             journal = self.path.with_name(self.path.name + "-journal")
             if readonly and journal.exists():
                 raise StoreError(
-                    f"results: {_show(self.path)} has the unfinished transaction of a run that "
-                    f"was killed ({journal.name}); run mabsense reproduce on it once (it rolls "
-                    "the transaction back), then report"
+                    f"{self.field}: {_show(self.path)} has the unfinished transaction of a run "
+                    f"that was killed ({journal.name}); run mabsense reproduce on it once (it "
+                    "rolls the transaction back), then report"
                 ) from None
             raise self._damaged(f"is damaged or truncated (SQLite: {error})") from None
         for name, columns in _TABLES.items():
@@ -452,9 +472,9 @@ class ResultStore:
             self.check_seed(description.get("seed"))
         if stored is not None and held and _canonical(stored) != _canonical(description):
             raise StoreError(
-                f"results: {_show(self.path)} holds {held} {kind} records of another plan "
-                f"({_difference(stored, description)}); use another --results folder, or "
-                "rerun with the stored options"
+                f"{self.field}: {_show(self.path)} holds {held} {kind} records of another plan "
+                f"({_difference(stored, description)}); {self.remedy}, or rerun with the "
+                "stored options"
             )
         entries: dict[str, object] = {key: description}
         if kind == DECISIONS:
@@ -466,22 +486,24 @@ class ResultStore:
         stored = self._meta_value("seed")
         if stored is not None and stored != seed and self.count(DECISIONS):
             raise StoreError(
-                f"results: {_show(self.path)} holds records of seed {stored}, not {seed}; "
-                "use another --results folder"
+                f"{self.field}: {_show(self.path)} holds records of seed {stored}, not {seed}; "
+                f"{self.remedy}"
             )
 
     # -- decision records -------------------------------------------------------
-    def add(self, records: Iterable[dict]) -> None:
-        """Store records (a task's records in one transaction)."""
+    def add(self, records: Iterable[dict], occupancy: Iterable[dict] = ()) -> None:
+        """Store a task's records and its exact occupancy brackets, in one transaction."""
         rows = [
             (r["config"], r["instance"], r["horizon"], r["planner"], json.dumps(r, sort_keys=True))
             for r in records
         ]
         self.db.executemany("INSERT OR REPLACE INTO records VALUES (?, ?, ?, ?, ?)", rows)
+        items = [(OCCUPANCY, occupancy_key(b), json.dumps(b, sort_keys=True)) for b in occupancy]
+        self.db.executemany("INSERT OR REPLACE INTO items VALUES (?, ?, ?)", items)
         self.db.commit()
 
     def done(self, task: Task) -> bool:
-        """Whether every record of a task is stored."""
+        """Whether every record of a task, and every occupancy bracket it carries, is stored."""
         horizons, planners = sorted(set(task.horizons)), sorted(set(task.planners))
         (count,) = self.db.execute(
             "SELECT COUNT(*) FROM records WHERE config = ? AND instance = ? "
@@ -489,7 +511,12 @@ class ResultStore:
             f"AND planner IN ({','.join('?' * len(planners))})",
             (task.config, task.instance, *horizons, *planners),
         ).fetchone()
-        return count == len(horizons) * len(planners)
+        keys = self.keys(OCCUPANCY)
+        brackets = all(
+            occupancy_key({"config": task.config, "instance": task.instance, "horizon": t}) in keys
+            for t in task.occupancy
+        )
+        return count == len(horizons) * len(planners) and brackets
 
     def done_tasks(self, plan: Plan) -> set[tuple[str, int]]:
         """(config, instance) of every task of ``plan`` whose records are all stored
@@ -505,13 +532,19 @@ class ResultStore:
                 (config, plan.beliefs, *horizons, *planners),
             )
             count: dict[int, int] = {}
-            for i, name, n in rows:
-                if plan.runs(name, i) and n == len(horizons):
+            for i, _, n in rows:
+                if n == len(horizons):
                     count[i] = count.get(i, 0) + 1
-            done.update(
-                (config, i) for i, n in count.items() if n == len(planner_names(config, plan, i))
+            done.update((config, i) for i, n in count.items() if n == len(planners))
+        keys = self.keys(OCCUPANCY)
+        return {
+            (c, i)
+            for c, i in done
+            if all(
+                occupancy_key({"config": c, "instance": i, "horizon": t}) in keys
+                for t in plan.bracketed(i)
             )
-        return done
+        }
 
     def todo(self, plan: Plan) -> list[Task]:
         """The tasks of ``plan`` not yet stored, in plan order."""
@@ -556,8 +589,24 @@ class ResultStore:
             and r["instance"] < plan.beliefs
             and r["horizon"] in horizons
             and r["planner"] in planners[r["config"]]
-            and plan.runs(r["planner"], r["instance"])
         ]
+
+    def occupancy(self, plan: Plan) -> list[dict]:
+        """The stored exact occupancy brackets of ``plan`` (its first instances, its
+        horizons up to OCCUPANCY_UP_TO), in key order; each is checked to be a JSON
+        object naming its own key (a damaged one raises :class:`StoreError`)."""
+        out = []
+        for key, bracket in self.items(OCCUPANCY).items():
+            try:
+                named = occupancy_key(bracket) == key
+            except (KeyError, TypeError):
+                named = False
+            if not named:
+                raise self._damaged(f"holds the occupancy record {key[:40]!r} of another key")
+            config, instance, horizon = bracket["config"], bracket["instance"], bracket["horizon"]
+            if config in plan.configs and horizon in plan.bracketed(instance):
+                out.append(bracket)
+        return sorted(out, key=lambda b: (b["config"], b["instance"], b["horizon"]))
 
     # -- records of other kinds -------------------------------------------------
     def add_items(self, kind: str, items: Iterable[tuple[str, dict]]) -> None:
@@ -592,6 +641,11 @@ class ResultStore:
         return out
 
 
+def occupancy_key(bracket: dict) -> str:
+    """The store key of an occupancy bracket: ``config|instance|horizon``."""
+    return f"{bracket['config']}|{bracket['instance']}|{bracket['horizon']}"
+
+
 def _canonical(value: object) -> str:
     return json.dumps(value, sort_keys=True)
 
@@ -611,6 +665,14 @@ def _short(value: object) -> str:
         return f"{value[0]}-{value[-1]}"
     text = json.dumps(value)
     return text if len(text) <= 30 else text[:27] + "..."
+
+
+def reports_folder(explicit: str | None, full: bool, results: str | Path) -> Path:
+    """Where a run's reports go: ``explicit``, else reports/ for a full run, else
+    RESULTS/reports (the quick default never touches the committed reports/)."""
+    if explicit is not None:
+        return Path(explicit)
+    return Path("reports") if full else Path(results) / "reports"
 
 
 def stored_run(results: str | Path) -> tuple[Plan, list[dict], dict]:

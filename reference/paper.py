@@ -1,6 +1,7 @@
-"""The random instances of Section VI, as exact Monitoring problems.
+"""The paper's domain (Section VI): its four configurations and their random instances.
 
-On a width x height 4-connected grid (6 x 6 in the paper) with q_minus = q_plus = q
+The instances are exact Monitoring problems, drawn as the paper describes them.  On a
+width x height 4-connected grid (6 x 6 in the paper) with q_minus = q_plus = q
 and discount gamma:
 
 * x0 uniform over the cells, P(Y_i = 1) ~ U[0, 1] independently (a factored
@@ -13,17 +14,29 @@ and discount gamma:
 Every float is drawn from the given ``np.random.Generator`` and made exact by
 ``reference.exact.as_fraction`` (its shortest decimal repr), so both halves of
 the project read the same instance.
+
+The experiments' configurations are these four cases (:data:`CONFIGS`), and instance
+i of configuration c is drawn from ``np.random.default_rng([seed, CONFIG_ID[c], i])``
+(:func:`instance_rng`): ``mabsense reproduce``, ``certify --results`` and the search
+for counterexamples at the paper's size (module ``theory.paper_size``) all read the
+instances of a stored run through it.
+
+    python -m mabsense.reference.paper CONFIG SEED OUT.json [--width W --height H]
+
+writes one instance (of ``np.random.default_rng(SEED)``) as a problem file.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # numpy and the domain load where used: the constants load cheaply
+    import numpy as np
 
-from mabsense.reference.domains import Monitoring, grid_graph
+    from mabsense.reference.domains import Monitoring
 
-__all__ = ["CASES", "centre_cell", "paper_instance"]
+__all__ = ["CASES", "CONFIGS", "CONFIG_ID", "centre_cell", "instance_rng", "paper_instance"]
 
 #: (p01 range, p11 range, unsensed) of each case of Section VI.
 CASES: dict[str, tuple[tuple[float, float], tuple[float, float], str]] = {
@@ -47,6 +60,8 @@ def paper_instance(
 
     Draws, in order: x0, the prior, then p01 and p11 of every cell.
     """
+    from mabsense.reference.domains import Monitoring, grid_graph
+
     if case not in CASES:
         raise ValueError(f"case: expected one of {sorted(CASES)}, got {case!r}")
     (lo01, hi01), (lo11, hi11), unsensed = CASES[case]
@@ -68,19 +83,33 @@ def paper_instance(
     )
 
 
+#: The experiments' configurations, in the order of their instance streams.
+CONFIGS = ("1", "2-slow", "2-medium", "2-fast")
+#: The id of each configuration in its instances' generator key.
+CONFIG_ID = {c: i + 1 for i, c in enumerate(CONFIGS)}
+
+
+def instance_rng(seed: int, config: str, instance: int) -> np.random.Generator:
+    """The generator of instance ``instance`` of ``config`` (module docstring)."""
+    import numpy as np
+
+    return np.random.default_rng([seed, CONFIG_ID[config], instance])
+
+
 def centre_cell(width: int = 6, height: int = 6) -> int:
     """The cell (row height // 2, column width // 2), row-major: 21 on the 6 x 6 grid."""
     return (height // 2) * width + width // 2
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Write one instance as a problem file: ``python -m mabsense.fast.experiments.instances
-    CONFIG SEED OUT.json [--width W --height H]`` (instance of ``np.random.default_rng(SEED)``)."""
+    """Write one instance as a problem file (module docstring)."""
     import argparse
+
+    import numpy as np
 
     from mabsense.reference.problem_file import dump
 
-    parser = argparse.ArgumentParser(prog="python -m mabsense.fast.experiments.instances")
+    parser = argparse.ArgumentParser(prog="python -m mabsense.reference.paper")
     parser.add_argument("config", choices=sorted(CASES))
     parser.add_argument("seed", type=int)
     parser.add_argument("out")
@@ -91,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         np.random.default_rng(args.seed), args.config, width=args.width, height=args.height
     )
     command = (
-        f"python -m mabsense.fast.experiments.instances {args.config} {args.seed} "
+        f"python -m mabsense.reference.paper {args.config} {args.seed} "
         f"{Path(args.out).name} --width {args.width} --height {args.height}"
     )
     dump(spec, args.out, notes={"made_by": command})

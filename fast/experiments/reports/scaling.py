@@ -26,6 +26,12 @@ slope of ln(median time) against T, over the horizons where the median is at lea
 search and RTBSS with a valid bound (by construction, tests/test_fast_whittle.py), and
 by the anytime planner when it stopped at gap 0 (closed); the report states the largest
 T at which every sampled decision was solved exactly within 1 s.
+
+The measurements are results like the decisions: ``mabsense reproduce`` stores them in
+its result store (kind ``scaling``, keyed by the :class:`ScalingPlan`; per decision its
+seconds, belief nodes and how the anytime planner stopped) and measures again only
+when that plan's measurements are missing, so a rerun whose results are all stored
+compiles nothing, and ``mabsense report`` rewrites scaling.md from the store alone.
 """
 
 from __future__ import annotations
@@ -41,8 +47,9 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
-from mabsense.fast.experiments.certified import grid_problem, random_beliefs
-from mabsense.fast.search.bound_registry import BOUNDS
+from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
+from mabsense.fast.experiments.runs.plan import RTBSS_BOUNDS
+from mabsense.fast.search.bound_registry import bound_named
 from mabsense.fast.search.planners import (
     POMCP,
     RTBSS,
@@ -55,11 +62,23 @@ from mabsense.fast.search.planners import (
     warm_up,
 )
 
-__all__ = ["PLANNERS", "ScalingPlan", "measure", "write_scaling_report"]
+__all__ = [
+    "KIND",
+    "PLANNERS",
+    "ScalingPlan",
+    "from_data",
+    "measure",
+    "measure_into",
+    "stored_scaling",
+    "to_data",
+    "write_scaling_report",
+    "write_stored_scaling",
+]
 
-#: The RTBSS bounds of the report (fast/search/bound_registry.py): the experiments' but the
-#: occupancy bound, which costs more than exhaustive search on every grid here.
-SCALED_BOUNDS = tuple(b for b in BOUNDS if b.experiments and not b.occupancy)
+#: The RTBSS bounds of the report: the experiments' (fast/experiments/runs/plan.py).
+SCALED_BOUNDS = tuple(bound_named(name) for name in RTBSS_BOUNDS)
+#: The kind of the measurements in a result store (module docstring).
+KIND = "scaling"
 #: The planners of the report, by name: settings for a per-decision budget (seconds).
 PLANNERS: dict[str, Callable[[float], Planner]] = {
     "exhaustive": lambda budget: Exhaustive(),
@@ -103,6 +122,21 @@ class ScalingPlan:
         if full:
             return cls(seed=seed)
         return cls(horizons=tuple(range(2, 6)), beliefs=2, budget=0.25, seed=seed)
+
+    def key(self) -> str:
+        """The store key of this plan's measurements (its fields, as JSON)."""
+        import json
+
+        return json.dumps(
+            {
+                "grids": list(self.grids),
+                "horizons": list(self.horizons),
+                "beliefs": self.beliefs,
+                "budget": self.budget,
+                "seed": self.seed,
+            },
+            sort_keys=True,
+        )
 
 
 @dataclass
@@ -183,6 +217,91 @@ def measure(plan_: ScalingPlan) -> dict[int, dict[str, dict[int, Cell]]]:
                 ) < len(decisions):
                     stop = "gap not reached within the budget at a smaller T"
     return out
+
+
+Results = dict[int, dict[str, dict[int, Cell]]]
+
+
+def to_data(results: Results) -> dict:
+    """The measurements as JSON data: per grid, planner and T, the skip reason and per
+    decision [seconds, belief nodes, how the anytime planner stopped]."""
+    return {
+        str(size): {
+            name: {
+                str(t): {
+                    "skipped": cell.skipped,
+                    "decisions": [
+                        [d.seconds, d.belief_nodes, d.stats.get("stopped")] for d in cell.decisions
+                    ],
+                }
+                for t, cell in cells.items()
+            }
+            for name, cells in planners.items()
+        }
+        for size, planners in results.items()
+    }
+
+
+def from_data(data: dict) -> Results:
+    """The measurements of :func:`to_data` (each decision as a :class:`Decision` with its
+    seconds, belief nodes and ``stats["stopped"]``; nothing else is kept)."""
+
+    def decision(seconds: float, nodes: int, stopped: str | None) -> Decision:
+        stats = {} if stopped is None else {"stopped": stopped}
+        return Decision(0, 0.0, {}, nodes, 0, seconds, stats=stats)
+
+    return {
+        int(size): {
+            name: {
+                int(t): Cell([decision(*d) for d in cell["decisions"]], cell["skipped"])
+                for t, cell in cells.items()
+            }
+            for name, cells in planners.items()
+        }
+        for size, planners in data.items()
+    }
+
+
+def stored_scaling(store: object, plan_: ScalingPlan) -> dict | None:
+    """The stored measurements of ``plan_`` in a result store (its item), or None."""
+    return store.items(KIND).get(plan_.key())
+
+
+def measure_into(store: object, plan_: ScalingPlan, revision: str | None = None) -> None:
+    """Measure ``plan_`` and store the measurements (a result store open for writing),
+    unless they are stored already (module docstring)."""
+    if stored_scaling(store, plan_) is None:
+        store.add_items(KIND, [(plan_.key(), _measurements(plan_, revision))])
+
+
+def _measurements(plan_: ScalingPlan, revision: str | None) -> dict:
+    """The stored item of a measurement: the results, the load at the start, the seconds
+    it took and the code's revision."""
+    from mabsense.core import git_revision
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    start = time.perf_counter()
+    results = measure(plan_)
+    return {
+        "results": to_data(results),
+        "load": load,
+        "seconds": time.perf_counter() - start,
+        "revision": revision or git_revision(),
+    }
+
+
+def write_stored_scaling(store: object, folder: str | Path, meta: dict) -> list[Path]:
+    """``mabsense report``: scaling.md again from the measurements of the stored run's
+    scaling plan (its --full and seed), if they are stored; the paths written."""
+    plan_ = ScalingPlan.make(bool(meta.get("full")), meta.get("plan", {}).get("seed", 2015))
+    if stored_scaling(store, plan_) is None:
+        return []
+    command = str(meta.get("command", ""))
+    return [
+        write_scaling_report(
+            folder, full=bool(meta.get("full")), command=command, plan_=plan_, store=store
+        )
+    ]
 
 
 def _predicted(cells: dict[int, Cell], horizon: int) -> float:
@@ -291,19 +410,22 @@ def write_scaling_report(
     command: str = "",
     plan_: ScalingPlan | None = None,
     revision: str | None = None,
+    store: object | None = None,
 ) -> Path:
-    """Measure (module docstring) and write ``folder``/scaling.md and its two figures
-    (``folder``/figures/scaling_time.png, scaling_nodes.png); ``revision`` is the code's
-    git revision to name (default: the working tree's now)."""
-    from mabsense.reference.theory.report import git_revision
-
+    """Write ``folder``/scaling.md and its two figures (``folder``/figures/scaling_time.png,
+    scaling_nodes.png) from ``plan_``'s measurements: those stored in ``store`` (a result
+    store, ``ResultStore``), else measured now (module docstring) and stored there;
+    ``revision`` is the code's git revision to name (default: the working tree's now)."""
     plan_ = plan_ or ScalingPlan.make(full, seed)
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    start = time.perf_counter()
-    results = measure(plan_)
-    seconds = time.perf_counter() - start
+    found = None if store is None else stored_scaling(store, plan_)
+    if found is None:
+        found = _measurements(plan_, revision)
+        if store is not None:
+            store.add_items(KIND, [(plan_.key(), found)])
+    results, load, seconds = from_data(found["results"]), found["load"], found["seconds"]
+    revision = found["revision"]
     (folder / "figures").mkdir(exist_ok=True)
     _figure(results, lambda c: 1e3 * c.seconds, "median ms per decision", folder / TIME_FIGURE)
     _figure(results, lambda c: c.nodes, "median belief nodes per decision", folder / NODES_FIGURE)
@@ -312,16 +434,17 @@ def write_scaling_report(
         "# Scaling with the horizon: time and nodes per decision",
         "",
         f"Generated by `{command or 'mabsense reproduce' + (' --full' if full else '')}` "
-        f"(revision {revision or git_revision()}), {'full' if full else 'quick'} version: "
+        f"(revision {revision}), {'full' if full else 'quick'} version: "
         f"grids {grids}, "
         f"T = {plan_.horizons[0]}..{plan_.horizons[-1]}, "
         f"{plan_.beliefs} random beliefs per grid (seed {plan_.seed}), budget {plan_.budget:g} s "
         f"per decision; measuring took {seconds:.0f} s, with a load average of {load:.1f} at the "
         "start on a shared 2-core machine (absolute times are noisy; compare within a table).",
         "",
-        "What is measured and the rules for skipping a planner: fast/experiments/scaling.py. "
-        "Cells: median wall time per decision and median belief nodes; for the anytime planner, "
-        "how many decisions reached their gap (0, or 1% of U) within the budget.",
+        "What is measured and the rules for skipping a planner: "
+        "fast/experiments/reports/scaling.py. Cells: median wall time per decision and median "
+        "belief nodes; for the anytime planner, how many decisions reached their gap (0, or 1% "
+        "of U) within the budget.",
         "",
         f"![time per decision]({TIME_FIGURE})",
         "",

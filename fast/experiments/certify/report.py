@@ -1,6 +1,6 @@
 """reports/certified.md: the experiments' verdicts, certified (issue 11 item 4).
 
-Written from the stored records and certificates alone (fast/experiments/certify.py);
+Written from the stored records and certificates alone (fast/experiments/certify/run.py);
 every figure is computed here from them, none is typed.  Sums and means of enclosure
 ends are taken exactly (Fractions of the float ends) and rounded outward, so a
 certified mean loss [lo, hi] contains the exact mean.
@@ -15,15 +15,15 @@ from pathlib import Path
 
 from tabulate import tabulate
 
-from mabsense.fast.experiments.certify import (
+from mabsense.fast.experiments.certify.run import (
     CERTIFIED_BOUNDS,
     DEFAULT_SAMPLE,
     FULL_UP_TO,
     NEAR,
     verdicts,
 )
-from mabsense.fast.experiments.plan import Plan
-from mabsense.fast.experiments.runner import AGREE_TOL
+from mabsense.fast.experiments.runs.decisions import AGREE_TOL
+from mabsense.fast.experiments.runs.plan import Plan
 from mabsense.fast.search.registry import label_order
 from mabsense.reference.certify.rounding import fraction_bounds
 
@@ -394,7 +394,7 @@ def write_certified_report(
         "",
         f"Every decision at T <= {FULL_UP_TO}; at larger T a random sample of {sample} "
         "instances per configuration (the same instances at every such T; "
-        "fast/experiments/certify.py) and every *flagged* decision (a float violation, or a "
+        "fast/experiments/certify/run.py) and every *flagged* decision (a float violation, or a "
         f"bound or an action within {NEAR:g} of V*). Figures below use the first two only; "
         "flagged decisions appear in the lists.",
         "",
@@ -416,10 +416,7 @@ def write_certified_report(
         "## Certified bound violations",
         "",
         "Cells: decisions whose root bound is certified below V* / certified decisions; the "
-        "float count on the same decisions where it differs. The occupancy bound's root "
-        "values are not enclosed (its RTBSS decisions' agreement is certified above; its "
-        "validity is a theorem, fast/search/occupancy.py, and its float violation counts in "
-        "reports/case1.md and reports/case2.md stay float figures).",
+        "float count on the same decisions where it differs.",
         "",
         *_violation_counts(rows, plan, chosen),
         "## Float verdicts overturned by certification",

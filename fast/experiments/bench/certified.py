@@ -37,7 +37,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mabsense.fast.experiments.instances import paper_instance
+from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
 from mabsense.fast.model.belief import Belief
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.bounds import greedy_value
@@ -52,7 +52,7 @@ from mabsense.fast.search.planners import (
     plan,
 )
 
-__all__ = ["bench_anytime", "bench_certified", "bench_index", "grid_problem"]
+__all__ = ["bench_anytime", "bench_certified", "bench_index"]
 
 Row = dict[str, object]
 #: Agreement with the optimum (as the experiments' reports).
@@ -61,18 +61,6 @@ AGREE_TOL = 1e-9
 POMCP_BUDGETS = (100, 1000, 10_000, 100_000)
 #: The relative gap target of ``certified`` and its time budget per decision.
 CERTIFIED_GAP, CERTIFIED_SECONDS = 0.02, 1.0
-
-
-def grid_problem(seed: int, case: str, size: int = 6) -> FactoredProblem:
-    """A size x size instance of Section VI started at its centre cell."""
-    spec = paper_instance(np.random.default_rng(seed), case, width=size, height=size)
-    return FactoredProblem.from_monitoring(spec.with_x0((size // 2) * size + size // 2))
-
-
-def random_beliefs(problem: FactoredProblem, n: int, rng: np.random.Generator) -> list[Belief]:
-    """n beliefs with x uniform over the cells and P(Y_i = 1) ~ U[0, 1] (benchmark.py's)."""
-    m = problem.cells
-    return [Belief(int(rng.integers(m)), rng.uniform(0.0, 1.0, m)) for _ in range(n)]
 
 
 def _interleaved(

@@ -18,30 +18,34 @@ plus every *flagged* decision there: a float bound violation, a bound within
 in float.  The report separates the random sample (unbiased figures) from the
 flagged decisions (targeted checks).
 
-Certificates go to their own SQLite file next to the results
-(``certificates.sqlite``, :class:`CertificateStore`) as soon as each instance is done,
-so an interrupted certification resumes where it stopped.  ``--workers`` and
-``--scheduler`` work as in ``reproduce``; a certificate depends on (seed, config,
-instance, T) only, so every worker count gives the same certificates (only the
-``seconds`` differ).
+Certificates go to their own store next to the results (``certificates.sqlite``,
+:class:`CertificateStore`) as soon as each instance is done, so an interrupted
+certification resumes where it stopped.  The store is a result store
+(fast/experiments/runs/store.py): validated before use (a damaged or foreign file is
+refused with one line, exit code 2), locked by one certification at a time (a second
+``certify --results R`` waits ``--wait`` seconds, then is refused, as ``reproduce``
+is), and bound to the run it certifies (the run's plan, seed included, and the
+sample): a store copied from another run is refused instead of mixing certificates of
+two runs (issue 23 items 3 and 8).  The instances are certified by the one task
+runner (fast/experiments/runs/runner.py): ``--workers`` and ``--scheduler`` work as in
+``reproduce``, and so do Ctrl-C (exit code 130 within seconds, every finished instance
+kept; the command says how many decisions are stored and how to resume) and the
+progress bar.  A certificate depends on (seed, config, instance, T) only, so every
+worker count gives the same certificates (only the ``seconds`` differ).
 """
 
 from __future__ import annotations
 
-import json
-import sqlite3
 import sys
 import time
-from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
-from mabsense.fast.experiments.plan import CONFIG_ID, Plan, instance_rng
-from mabsense.fast.experiments.runner import AGREE_TOL
+from mabsense.fast.experiments.runs import runner
+from mabsense.fast.experiments.runs.decisions import AGREE_TOL
+from mabsense.fast.experiments.runs.plan import RTBSS_BOUNDS, Plan, describe
+from mabsense.fast.experiments.runs.store import ResultStore
 from mabsense.fast.search.bound_registry import BOUNDS
 
 __all__ = [
@@ -50,11 +54,11 @@ __all__ = [
     "FULL_UP_TO",
     "CertTask",
     "CertificateStore",
-    "bench_certify",
     "certify_results",
     "certify_task",
-    "cmd_certify_results",
+    "run_certification",
     "selection",
+    "tasks_of",
     "verdicts",
 ]
 
@@ -67,8 +71,21 @@ SAMPLE_STREAM = 11
 #: A float verdict this close to its threshold is flagged for certification.
 NEAR = 1e-6
 #: The RTBSS root bounds certified with every decision (the bounds reference/certify
-#: encloses: ``Bound.certified`` of fast/search/bound_registry.py).
-CERTIFIED_BOUNDS = tuple(b.name for b in BOUNDS if b.certified)
+#: encloses, ``Bound.certified`` of fast/search/bound_registry.py, that the runs use).
+CERTIFIED_BOUNDS = tuple(b.name for b in BOUNDS if b.certified and b.name in RTBSS_BOUNDS)
+#: The kind of the certificates in their store, and the file's name in a results folder.
+KIND = "certificates"
+STORE_NAME = "certificates.sqlite"
+#: The kernel modules whose cache the certification loads (the compile notice).
+KERNELS = ("mabsense.reference.certify.kernels",)
+#: Fields every stored certificate has (``Certificate.to_json``), with their JSON types.
+CERTIFICATE_FIELDS = {
+    "complete": bool,
+    "optimal_actions": list,
+    "q_values": dict,
+    "V_star": dict,
+    "bounds": dict,
+}
 
 
 @dataclass(frozen=True)
@@ -81,57 +98,82 @@ class CertTask:
     seed: int
 
 
-class CertificateStore:
-    """``certificates.sqlite`` next to a run's ``results.sqlite``: one row per
-    (config, instance, horizon), the certificate as JSON (``Certificate.to_json``)."""
+def _key(config: str, instance: int, horizon: int) -> str:
+    return f"{config}|{instance}|{horizon}"
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.db = sqlite3.connect(self.path)
-        self.db.execute(
-            "CREATE TABLE IF NOT EXISTS certificates (config TEXT, instance INTEGER, "
-            "horizon INTEGER, data TEXT, PRIMARY KEY (config, instance, horizon))"
+
+class CertificateStore:
+    """``certificates.sqlite`` next to a run's ``results.sqlite`` (module docstring): one
+    certificate (``Certificate.to_json``) per (config, instance, horizon).
+
+    ``CertificateStore(path)`` opens (or creates), validates and locks the store, waiting
+    up to ``wait`` seconds for another certification; ``holder`` is the command recorded
+    in the lock.  Raises ``StoreError`` (exit code 2) naming ``certificates`` for a
+    damaged, foreign or busy store.  :meth:`bind` ties it to the run it certifies.
+    """
+
+    def __init__(self, path: str | Path, *, holder: str = "", wait: float = 0.0) -> None:
+        self.store = ResultStore(
+            path,
+            holder=holder,
+            wait=wait,
+            field="certificates",
+            remedy="delete it to certify afresh, or use another --results folder",
         )
-        self.db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)")
-        self.db.commit()
+        self.path = self.store.path
 
     def close(self) -> None:
-        """Close the database."""
-        self.db.close()
+        """Close the store and release its lock."""
+        self.store.close()
+
+    def bind(self, plan: Plan, sample: int) -> None:
+        """Tie the certificates to the run of ``plan`` and to ``sample``, or refuse
+        (``StoreError``) when the store holds certificates of another run or sample."""
+        self.store.claim(KIND, {"plan": describe(plan), "sample": sample})
 
     def add(self, rows: Iterable[tuple[str, int, int, dict]]) -> None:
         """Store (config, instance, horizon, certificate JSON) rows in one transaction."""
-        self.db.executemany(
-            "INSERT OR REPLACE INTO certificates VALUES (?, ?, ?, ?)",
-            [(c, i, t, json.dumps(d, sort_keys=True)) for c, i, t, d in rows],
-        )
-        self.db.commit()
+        self.store.add_items(KIND, [(_key(c, i, t), d) for c, i, t, d in rows])
 
     def keys(self) -> set[tuple[str, int, int]]:
         """The stored (config, instance, horizon)."""
-        return set(self.db.execute("SELECT config, instance, horizon FROM certificates"))
+        return {self._parse(k) for k in self.store.keys(KIND)}
+
+    def _parse(self, key: str) -> tuple[str, int, int]:
+        config, _, rest = key.partition("|")
+        instance, _, horizon = rest.partition("|")
+        if not (instance.isdigit() and horizon.isdigit()):
+            raise self.store._damaged(f"holds a certificate with the key {key[:40]!r}")
+        return config, int(instance), int(horizon)
 
     def certificates(self) -> dict[tuple[str, int, int], dict]:
-        """Every stored certificate, by (config, instance, horizon)."""
-        rows = self.db.execute("SELECT config, instance, horizon, data FROM certificates")
-        return {(c, i, t): json.loads(d) for c, i, t, d in rows}
+        """Every stored certificate, by (config, instance, horizon), each checked to have
+        the fields of a certificate (a damaged one raises ``StoreError`` naming it)."""
+        out = {}
+        for key, cert in self.store.items(KIND).items():
+            for name, kind in CERTIFICATE_FIELDS.items():
+                if not isinstance(cert.get(name), kind):
+                    raise self.store._damaged(
+                        f"holds the certificate {key[:40]!r} without a valid {name!r}"
+                    )
+            out[self._parse(key)] = cert
+        return out
 
     def meta(self) -> dict[str, object]:
-        """The stored description of the certification (sample, command...)."""
-        return {k: json.loads(v) for k, v in self.db.execute("SELECT key, value FROM meta")}
+        """The stored description of the certification (sample, runs...)."""
+        return self.store.meta()
 
     def set_meta(self, values: dict[str, object]) -> None:
         """Store description entries."""
-        self.db.executemany(
-            "INSERT OR REPLACE INTO meta VALUES (?, ?)",
-            [(k, json.dumps(v)) for k, v in values.items()],
-        )
-        self.db.commit()
+        self.store.set_meta(values)
 
 
 def sample_instances(plan: Plan, config: str, size: int) -> list[int]:
     """The random sample of instances of ``config`` certified at T > FULL_UP_TO (sorted)."""
+    import numpy as np
+
+    from mabsense.reference.paper import CONFIG_ID
+
     rng = np.random.default_rng([plan.seed, SAMPLE_STREAM, CONFIG_ID[config]])
     size = min(size, plan.beliefs)
     return sorted(int(i) for i in rng.choice(plan.beliefs, size=size, replace=False))
@@ -176,9 +218,9 @@ def tasks_of(keys: Iterable[tuple[str, int, int]], seed: int) -> list[CertTask]:
 
 def certify_task(task: CertTask) -> list[tuple[str, int, int, dict]]:
     """Certify one instance at its horizons; rows for :meth:`CertificateStore.add`."""
-    from mabsense.fast.experiments.instances import paper_instance
     from mabsense.reference.certify.certificate import certify
     from mabsense.reference.certify.model import interval_model
+    from mabsense.reference.paper import instance_rng, paper_instance
 
     spec = paper_instance(instance_rng(task.seed, task.config, task.instance), task.config)
     model = interval_model(spec, max(task.horizons))
@@ -189,37 +231,18 @@ def certify_task(task: CertTask) -> list[tuple[str, int, int, dict]]:
     return rows
 
 
-def _warm_up() -> None:
+def warm() -> None:
+    """Compile (or load from numba's cache) the certification kernels, saying on stderr
+    when it compiles (issue 23 item 9)."""
+    from mabsense.numba_cache import announce
     from mabsense.reference.certify.certificate import warm_up
 
+    announce(KERNELS)
     warm_up()
 
 
-def _execute(todo: Sequence[CertTask], workers: int, scheduler: str | None) -> Iterator[list]:
-    if not todo:
-        return
-    _warm_up()  # fills numba's on-disk cache once, before any worker loads it
-    if scheduler is not None:
-        try:
-            from distributed import Client
-            from distributed import as_completed as dask_completed
-        except ImportError:
-            raise ValueError(
-                "scheduler: dask[distributed] is not installed (pip install 'mabsense[dask]')"
-            ) from None
-        with Client(scheduler) as client:
-            client.run(_warm_up)
-            futures = client.map(certify_task, list(todo), pure=False)
-            for future in dask_completed(futures):
-                yield future.result()
-    elif workers > 1:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_warm_up) as pool:
-            futures = [pool.submit(certify_task, t) for t in todo]
-            for future in as_completed(futures):
-                yield future.result()
-    else:
-        for t in todo:
-            yield certify_task(t)
+def _name(task: CertTask) -> str:
+    return f"certifying (config {task.config}, instance {task.instance})"
 
 
 def run_certification(
@@ -229,16 +252,22 @@ def run_certification(
     workers: int = 1,
     scheduler: str | None = None,
     progress: bool = True,
+    restore_signals: bool = True,
 ) -> float:
-    """Certify the tasks, storing each instance's certificates as it finishes; wall seconds."""
+    """Certify the tasks through the one runner, storing each instance's certificates as
+    it finishes; wall seconds.  Raises ``runner.Interrupted`` (Ctrl-C) and
+    ``runner.TaskFailed`` after storing what finished."""
     start = time.perf_counter()
-    bar = tqdm(total=len(todo), desc="certify", unit="instance", disable=not progress)
-    try:
-        for rows in _execute(todo, workers, scheduler):
-            store.add(rows)
-            bar.update()
-    finally:
-        bar.close()
+    work = runner.Work(certify_task, warm, _name, unit="instance")
+    runner.run(
+        todo,
+        work,
+        store.add,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+        restore_signals=restore_signals,
+    )
     return time.perf_counter() - start
 
 
@@ -296,6 +325,15 @@ def verdicts(records: Sequence[dict], certificates: dict[tuple[str, int, int], d
 # -- the command ---------------------------------------------------------------------------
 
 
+class Interrupted(runner.Interrupted):
+    """Ctrl-C stopped a certification: ``stored`` of the ``total`` decisions chosen are
+    certified in the store at ``path`` (a rerun certifies the rest)."""
+
+    def __init__(self, stored: int, total: int, path: Path) -> None:
+        super().__init__(stored, total)
+        self.path = path
+
+
 def certify_results(
     results: str | Path,
     *,
@@ -305,34 +343,45 @@ def certify_results(
     reports: str | Path | None = None,
     progress: bool = True,
     command: str = "mabsense certify",
+    wait: float = 0.0,
+    restore_signals: bool = True,
 ) -> list[Path]:
-    """Certify a results folder (resumably) and write its certified report; the paths written."""
-    from mabsense.fast.experiments.certified_report import write_certified_report
-    from mabsense.fast.experiments.cli import reports_folder
-    from mabsense.fast.experiments.store import stored_run
-    from mabsense.options import UsageError
-    from mabsense.reference.theory.report import git_revision
+    """Certify a results folder (resumably) and write its certified report; the paths
+    written.  Before any work: the run is read, the report's folder checked (``--reports``)
+    and the certificates store opened, validated, locked and bound to the run; raises
+    :class:`Interrupted` after Ctrl-C (every finished instance stored)."""
+    from mabsense.core import git_revision
+    from mabsense.fast.experiments.certify.report import write_certified_report
+    from mabsense.fast.experiments.runs.store import reports_folder, stored_run
+    from mabsense.options import writable_folder
 
     plan, records, meta = stored_run(results)
+    folder = writable_folder(
+        reports_folder(None if reports is None else str(reports), bool(meta.get("full")), results),
+        "--reports",
+    )
     chosen = selection(plan, records, sample)
-    certs = CertificateStore(Path(results) / "certificates.sqlite")
+    certs = CertificateStore(Path(results) / STORE_NAME, holder=command, wait=wait)
     try:
-        stored_meta = certs.meta()
-        if stored_meta.get("sample") not in (None, sample):
-            raise UsageError(
-                f"results: {certs.path} holds a certification with --sample "
-                f"{stored_meta['sample']}, not {sample}; use that value or delete the file"
-            )
+        certs.bind(plan, sample)
         todo = tasks_of(set(chosen) - certs.keys(), plan.seed)
         print(
             f"{len(chosen) - sum(len(t.horizons) for t in todo)} of {len(chosen)} decisions "
             f"already certified in {certs.path}",
             file=sys.stderr,
         )
-        wall = run_certification(
-            todo, certs, workers=workers, scheduler=scheduler, progress=progress
-        )
-        runs = list(stored_meta.get("runs", []))
+        try:
+            wall = run_certification(
+                todo,
+                certs,
+                workers=workers,
+                scheduler=scheduler,
+                progress=progress,
+                restore_signals=restore_signals,
+            )
+        except runner.Interrupted:
+            raise Interrupted(len(set(chosen) & certs.keys()), len(chosen), certs.path) from None
+        runs = list(certs.meta().get("runs", []))
         if todo:
             runs.append(
                 {
@@ -348,91 +397,8 @@ def certify_results(
         cmeta = certs.meta()
     finally:
         certs.close()
-    folder = reports_folder(
-        None if reports is None else str(reports), bool(meta.get("full")), results
-    )
     return [
         write_certified_report(
             records, certificates, chosen, {**meta, "certification": cmeta}, plan, folder
         )
     ]
-
-
-def cmd_certify_results(args: object) -> int:
-    """``mabsense certify --results DIR``."""
-    from mabsense.fast.experiments.cli import portable_command
-
-    command = portable_command("mabsense certify", getattr(args, "argv", []))
-    for path in certify_results(
-        args.results,
-        workers=args.workers or 1,
-        scheduler=args.scheduler,
-        sample=args.sample or DEFAULT_SAMPLE,
-        reports=args.reports,
-        progress=not args.quiet,
-        command=command,
-    ):
-        print(f"wrote {path}")
-    return 0
-
-
-# -- the benchmark (``mabsense bench --fast certify``) ---------------------------------------
-
-
-def bench_certify(seed: int = 0, beliefs: int = 20) -> list[dict]:
-    """Seconds per certified decision on the 6 x 6 grid at T = 4 and T = 6.
-
-    For Case 1 and Case 2 (medium), ``beliefs`` random beliefs (x0 uniform, P(Y_i = 1)
-    ~ U[0, 1], as ``benchmark.random_beliefs``) of one paper instance; at each belief the
-    float exhaustive search, the certification of V* and the Q* and the certification
-    with the four root bounds run in turn (interleaved).  Targets (issue 11): a decision
-    at T = 4 in at most 2 s, at T = 6 in at most 60 s.  The numba warm-up is reported
-    apart.
-    """
-    import dataclasses
-    import statistics
-
-    from mabsense.fast.experiments.instances import paper_instance
-    from mabsense.fast.model.belief import Belief
-    from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.planners import Exhaustive, plan
-    from mabsense.reference.certify.certificate import certify, warm_up
-    from mabsense.reference.exact import as_fraction
-
-    rows: list[dict] = [{"measure": "certify warm-up (compile or cache load)", "s": warm_up()}]
-    targets = {4: 2.0, 6: 60.0}
-    for case in ("1", "2-medium"):
-        spec = paper_instance(np.random.default_rng(seed), case)
-        rng = np.random.default_rng(seed + 1)
-        points = []
-        for _ in range(beliefs):
-            x0 = int(rng.integers(spec.cells))
-            prior = tuple(as_fraction(float(p)) for p in rng.uniform(0.0, 1.0, spec.cells))
-            points.append(dataclasses.replace(spec, x0=x0, prior=prior))
-        for horizon, target in targets.items():
-            times: dict[str, list[float]] = {"float": [], "certify": [], "certify+bounds": []}
-            widths = []
-            for point in points:
-                problem = FactoredProblem.from_monitoring(point)
-                belief = Belief(point.x0, np.array([float(p) for p in point.prior]))
-                times["float"].append(plan(Exhaustive(), problem, belief, horizon).seconds)
-                start = time.perf_counter()
-                cert = certify(point, horizon)
-                times["certify"].append(time.perf_counter() - start)
-                start = time.perf_counter()
-                certify(point, horizon, CERTIFIED_BOUNDS)
-                times["certify+bounds"].append(time.perf_counter() - start)
-                widths.append(cert.width)
-            for name, ts in times.items():
-                row = {
-                    "measure": f"Case {case} T={horizon}: {name}",
-                    "median s": statistics.median(ts),
-                    "max s": max(ts),
-                    "x float (medians)": statistics.median(ts) / statistics.median(times["float"]),
-                }
-                if name != "float":
-                    met = max(ts) <= target
-                    row["target"] = f"{target:g} s " + ("met" if met else "MISSED")
-                    row["widest enclosure"] = max(widths)
-                rows.append(row)
-    return rows

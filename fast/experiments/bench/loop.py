@@ -26,11 +26,11 @@ import time
 
 import numpy as np
 
-from mabsense.fast.experiments.instances import paper_instance
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.baselines import Random
 from mabsense.fast.search.planners import plan
 from mabsense.fast.simulate.loop import Trajectory, _belief, simulate, streams
+from mabsense.reference.paper import paper_instance
 
 __all__ = ["TARGET_US", "bench_loop"]
 
