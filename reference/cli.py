@@ -4,9 +4,11 @@
 * ``theory``: check the paper's claims on random instances, write reports/theory.md
   and store the certified counterexamples under proofs_check/counterexamples/.
 
-Before any work, ``exact`` checks the instance's size in closed form
-(``reference.limits.check_exact``: belief nodes, digits of the exact numbers, work,
-memory) and ``theory`` checks that its outputs can be written.
+``cmd_exact`` reads as its steps (parse, check, compute, write).  Before any work,
+``exact`` checks the instance's size in closed form (``reference.limits.check_exact``:
+belief nodes, digits of the exact numbers, work, memory) and ``theory`` checks that its
+outputs can be written.  Registering the commands imports nothing heavy: the limits'
+constants load without sympy (tests/test_layers.py).
 """
 
 from __future__ import annotations
@@ -47,8 +49,20 @@ def _lagrangian(spec: object, horizon: int) -> dict:
 
 
 def cmd_exact(args: argparse.Namespace) -> int:
-    """``mabsense exact``: the six values of eq. (6) and the greedy bounds, exactly."""
-    from mabsense.reference.exact import compare
+    """``mabsense exact``: the six values of eq. (6) and the greedy bounds, exactly, in four
+    steps: parse the problem file, check the sizes, compute, write."""
+    from mabsense.reference.problem_file import load
+
+    spec = load(args.problem)
+    _check_exact(args, spec)
+    values, inequalities, result, extra = _exact_values(args, spec)
+    _write_exact(args, spec, values, inequalities, result, extra)
+    return 0
+
+
+def _check_exact(args: argparse.Namespace, spec: object) -> None:
+    """Step 2, in closed form before any work (reference/limits.py): the joint mode's
+    space, tree, digits, work and memory; the factored mode's tree of V* and digits."""
     from mabsense.reference.limits import (
         MAX_DIGITS,
         MAX_DIGITS_FACTORED,
@@ -56,10 +70,7 @@ def cmd_exact(args: argparse.Namespace) -> int:
         check_exact,
         check_exact_tree,
     )
-    from mabsense.reference.problem_file import load
-    from mabsense.reference.relaxations import bounds
 
-    spec = load(args.problem)
     if args.joint:
         check_exact(
             spec,
@@ -69,14 +80,24 @@ def cmd_exact(args: argparse.Namespace) -> int:
             max_work=args.max_work,
             max_memory=args.max_memory,
         )
-        problem = spec.to_momdp()
-        result = bounds(problem, horizon=args.horizon)
-        skipped: dict[str, str] = {}
     else:  # every monitoring problem is factored (reference/factored/command.py)
-        from mabsense.reference.factored.command import factored_bounds
-
         check_exact_tree(spec, args.horizon, args.max_nodes, "factored")
         check_digits(spec, args.horizon, args.max_digits or MAX_DIGITS_FACTORED, "factored")
+
+
+def _exact_values(args: argparse.Namespace, spec: object) -> tuple[dict, dict, object, dict]:
+    """Step 3: the values and (in)equalities (joint or factored mode), with the Lagrangian
+    and occupancy bounds when asked; ``extra`` holds the Lagrangian minima and the values
+    the factored mode skipped."""
+    from mabsense.reference.exact import compare
+    from mabsense.reference.relaxations import bounds
+
+    if args.joint:
+        result = bounds(spec.to_momdp(), horizon=args.horizon)
+        skipped: dict[str, str] = {}
+    else:
+        from mabsense.reference.factored.command import factored_bounds
+
         result = factored_bounds(spec, args.horizon, args.max_nodes)
         skipped = result.skipped
     for name, reason in skipped.items():
@@ -92,6 +113,19 @@ def cmd_exact(args: argparse.Namespace) -> int:
 
         values.update(exact_command_values(spec, args.horizon))
         inequalities["V_star <= B_occupancy"] = compare(result.V_star, values["B_occupancy"]) <= 0
+    return values, inequalities, result, {"lagrangian": lagrangian, "skipped": skipped}
+
+
+def _write_exact(
+    args: argparse.Namespace,
+    spec: object,
+    values: dict,
+    inequalities: dict,
+    result: object,
+    extra: dict,
+) -> None:
+    """Step 4: one JSON object (``--json``) or the tables."""
+    lagrangian, skipped = extra["lagrangian"], extra["skipped"]
     if args.json:
         out = {name: _exact_json(v) for name, v in values.items()}
         out["optimal_actions"] = list(result.optimal_actions)
@@ -108,7 +142,7 @@ def cmd_exact(args: argparse.Namespace) -> int:
             out["lagrangian_lambda"] = {n: str(m.lam) for n, m in lagrangian.items()}
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
-        return 0
+        return
     from tabulate import tabulate
 
     rows = [
@@ -136,7 +170,6 @@ def cmd_exact(args: argparse.Namespace) -> int:
     verdict = {True: "holds", False: "FAILS", None: "not decided (a value not computed)"}
     checks = [(claim, verdict[ok]) for claim, ok in inequalities.items()]
     print(tabulate(checks, headers=["(in)equality", "on this instance"]))
-    return 0
 
 
 def cmd_theory(args: argparse.Namespace) -> int:

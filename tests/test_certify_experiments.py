@@ -1,6 +1,7 @@
 """Certifying stored experiments (fast/experiments/certify/run.py): coverage, resumption,
 workers, the verdicts and the certified report."""
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -152,13 +153,11 @@ def test_an_interrupted_certification_resumes(results: Path, tmp_path: Path) -> 
     assert _timeless(_certificates(folder)) == _timeless(_certificates(results))
 
 
-def test_same_certificates_on_a_dask_cluster(results: Path, tmp_path: Path) -> None:
-    import distributed
-
+def test_same_certificates_on_a_dask_cluster(
+    results: Path, tmp_path: Path, dask_cluster: Callable
+) -> None:
     folder = _copy(results, tmp_path / "dask")
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+    with dask_cluster() as cluster:
         certify_results(
             folder,
             sample=1,

@@ -1,6 +1,7 @@
 """Experiments: deterministic records with any number of workers, resumable store."""
 
 import sqlite3
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -85,12 +86,8 @@ def test_same_records_with_two_local_workers(tmp_path: Path) -> None:
     assert timeless(run(tmp_path, "one")) == timeless(run(tmp_path, "two", workers=2))
 
 
-def test_same_records_on_a_dask_cluster(tmp_path: Path) -> None:
-    import distributed  # the dask extra, which the test command installs (no skip)
-
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+def test_same_records_on_a_dask_cluster(tmp_path: Path, dask_cluster: Callable) -> None:
+    with dask_cluster() as cluster:
         dask = run(tmp_path, "dask", scheduler=cluster.scheduler_address)
     assert timeless(run(tmp_path, "one")) == timeless(dask)
 

@@ -1,4 +1,5 @@
-"""Fault injection: Ctrl-C during ``mabsense reproduce`` (issue 10, reproduction 3).
+"""Fault injection: Ctrl-C during the commands that take --workers (issue 10, reproduction 3;
+issue 23 item 4: ``reproduce``, ``certify --results``, ``simulate --compare``).
 
 One or two SIGINTs, with one or two workers: the run stops without a traceback,
 keeps every finished task, prints the command that resumes, leaves no worker
@@ -12,11 +13,13 @@ import multiprocessing
 import os
 import re
 import shlex
+import shutil
 import signal
 import sqlite3
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -27,6 +30,7 @@ from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
 from mabsense.fast.experiments.runs.runner import Interrupted
 from mabsense.fast.experiments.runs.store import DECISIONS, ResultStore
 
+GRID = Path(__file__).parent / "problems" / "grid6x6_case1.json"
 #: Seconds within which an interrupted run must have exited (a deadlock never does).
 STOP_BOUND = 20.0
 PLAN = Plan.make(case="1", beliefs=6, horizons=(1, 2), pomcp_budgets=(10,), seed=11)
@@ -165,14 +169,14 @@ def test_interrupt_before_any_task_binds_nothing(
 ) -> None:
     """A run stopped before its first task (Ctrl-C during the kernels' warm-up) stores
     no record, and the store then takes any plan (issue 10, reproduction 4)."""
-    from mabsense.fast.experiments.runs import runner
+    from mabsense.fast.experiments.runs import decisions
 
     def interrupted_warm_up() -> None:
         raise KeyboardInterrupt
 
     store = ResultStore(tmp_path / "results.sqlite")
     store.claim(DECISIONS, describe(PLAN))
-    monkeypatch.setattr(runner, "_warm_up", interrupted_warm_up)
+    monkeypatch.setattr(decisions, "warm", interrupted_warm_up)
     with pytest.raises(Interrupted) as info:
         run_tasks(tasks(PLAN), store, progress=False)
     assert info.value.stored == 0 and store.count() == 0
@@ -184,13 +188,11 @@ def test_interrupt_before_any_task_binds_nothing(
     store.close()
 
 
-def test_interrupt_on_a_dask_cluster(tmp_path: Path, uninterrupted: list[dict]) -> None:
+def test_interrupt_on_a_dask_cluster(
+    tmp_path: Path, uninterrupted: list[dict], dask_cluster: Callable
+) -> None:
     """The same with --scheduler: the pending futures are cancelled, the client closed."""
-    import distributed  # the dask extra, which the test command installs (no skip)
-
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+    with dask_cluster() as cluster:
         store = Tripwire(tmp_path / "results.sqlite", after=2, signals=2)
         start = time.monotonic()
         with pytest.raises(Interrupted) as info:
@@ -200,3 +202,85 @@ def test_interrupt_on_a_dask_cluster(tmp_path: Path, uninterrupted: list[dict]) 
     run_tasks(store.todo(PLAN), store, progress=False)
     assert timeless(store.records(PLAN)) == uninterrupted
     store.close()
+
+
+# -- issue 23 item 4: every command that takes --workers ---------------------------------
+
+
+def stored_items(db: Path, kind: str) -> int:
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=0.5) as connection:
+            query = "SELECT COUNT(*) FROM items WHERE kind = ?"
+            return connection.execute(query, (kind,)).fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def interrupt(argv: list[str], db: Path, kind: str, signals: int) -> tuple[str, float]:
+    """Run ``mabsense ARGV`` in its own process group; once it has stored a row of
+    ``kind``, send ``signals`` SIGINTs to the group, 0.3 s apart, as a terminal's Ctrl-C
+    does.  Checks the exit (130, no traceback, no process left); stderr and seconds."""
+    run = subprocess.Popen(
+        [sys.executable, "-m", "mabsense", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    group = os.getpgid(run.pid)
+    deadline = time.monotonic() + 600
+    while stored_items(db, kind) == 0 and run.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    assert run.poll() is None, "the run finished before it could be interrupted"
+    start = time.monotonic()
+    for k in range(signals):
+        if k:
+            time.sleep(0.3)
+        os.killpg(group, signal.SIGINT)
+    _out, err = run.communicate(timeout=STOP_BOUND)
+    stopped = time.monotonic() - start
+    assert stopped < STOP_BOUND
+    assert run.returncode == 130, err
+    assert "Traceback" not in err
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(group, 0)  # no worker is left
+    return err, stopped
+
+
+@pytest.fixture(scope="module")
+def long_certification(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A stored run whose certification takes tens of seconds (Case 2 at T = 6)."""
+    folder = tmp_path_factory.mktemp("t6")
+    plan = Plan.make(case="2", beliefs=4, horizons=(6,), seed=3)
+    store = ResultStore(folder / "results.sqlite")
+    store.claim(DECISIONS, describe(plan))
+    store.set_meta({"command": "test", "revision": "test", "full": False})
+    run_tasks(tasks(plan), store, progress=False)
+    store.close()
+    return folder
+
+
+@pytest.mark.parametrize("signals", [1, 2])
+def test_certify_results_with_two_workers_stops_at_ctrl_c(
+    signals: int, long_certification: Path, tmp_path: Path
+) -> None:
+    folder = tmp_path / "run"
+    folder.mkdir()
+    shutil.copy(long_certification / "results.sqlite", folder / "results.sqlite")
+    argv = ["certify", "--results", str(folder), "--workers", "2", "--quiet"]
+    err, _ = interrupt(argv, folder / "certificates.sqlite", "certificates", signals)
+    assert re.search(r"interrupted; \d+ of 12 decisions are certified and stored in", err), err
+    assert err.strip().splitlines()[-1].startswith("resume with: mabsense certify --results")
+    assert main(argv) == 0  # resume, in this process
+    assert stored_items(folder / "certificates.sqlite", "certificates") == 12
+
+
+def test_simulate_compare_with_two_workers_stops_at_a_double_ctrl_c(tmp_path: Path) -> None:
+    results = tmp_path / "r"
+    argv = ["simulate", str(GRID), "--compare", "rtbss,greedy", "-T", "6", "--steps", "50"]
+    argv += ["--episodes", "200", "--workers", "2", "--quiet", "--results", str(results)]
+    err, _ = interrupt(argv, results / "simulate.sqlite", "episodes", 2)
+    assert re.search(r"interrupted; \d+ of 200 episodes are stored in", err), err
+    assert err.strip().splitlines()[-1].startswith("resume with: mabsense simulate")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -114,15 +115,13 @@ def run(tmp_path: Path, name: str, **options: object) -> list[dict]:
     return records
 
 
-def test_same_records_with_workers_and_on_a_dask_cluster(tmp_path: Path) -> None:
+def test_same_records_with_workers_and_on_a_dask_cluster(
+    tmp_path: Path, dask_cluster: Callable
+) -> None:
     one = timeless(run(tmp_path, "one"))
     assert len(one) == 16
     assert one == timeless(run(tmp_path, "two", workers=2))
-    import distributed  # the dask extra, which the test command installs (no skip)
-
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+    with dask_cluster() as cluster:
         assert one == timeless(run(tmp_path, "dask", scheduler=cluster.scheduler_address))
 
 

@@ -125,25 +125,25 @@ def _reproduction(args: argparse.Namespace) -> Reproduction:
 
 def _check(args: argparse.Namespace, run: Reproduction) -> Outputs:
     """Step 2, check before anything is written: the plan's and the study's sizes in
-    closed form (``runs.decisions.check_plan``, ``study.check_study``) and the output
-    folders (``--results``, ``--reports``: created if missing, refused when a file or not
-    writable)."""
+    closed form (``runs.decisions.check_plan``, ``study.check_study``; a refusal creates
+    nothing), then the output folders (``--results``, ``--reports``: created if missing,
+    refused when a file or not writable)."""
     import shutil
 
     from mabsense.fast.experiments.runs.decisions import check_plan
     from mabsense.fast.experiments.runs.store import reports_folder
     from mabsense.fast.simulate.study import check_study
 
-    results = writable_folder(args.results, "--results")
-    reports = writable_folder(reports_folder(args.reports, args.full, args.results), "--reports")
     check_plan(
         run.plan,
         max_nodes=args.max_nodes,
         max_memory=args.max_memory,
         workers=args.workers,
-        free_disk=shutil.disk_usage(_existing(results)).free,
+        free_disk=shutil.disk_usage(_existing(Path(args.results))).free,
     )
     check_study(run.study, args.max_memory)
+    results = writable_folder(args.results, "--results")
+    reports = writable_folder(reports_folder(args.reports, args.full, args.results), "--reports")
     return Outputs(results, reports)
 
 

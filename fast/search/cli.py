@@ -17,9 +17,10 @@ nodes, whichever comes first, and
 ``gap`` to the JSON output (``anytime`` also ``stopped``), and ``--trace FILE.png``
 plots the anytime search's L and U against time.
 
-Before any allocation or search the command checks, in closed form, the search's
-depth, tree and memory (``fast.search.limits.check_search``) and that ``--tree``
-can be written.
+``cmd_plan`` reads as its four steps (parse, check, run, write).  Before any
+allocation or search the command checks, in closed form, the search's depth, tree and
+memory (``fast.search.limits.check_search``) and that ``--tree`` and ``--trace`` can be
+written.
 
 The planners and their flags are the registry's (fast/search/registry.py): ``--planner``
 takes every registered name, each planner flag is one option (:func:`planner_flags`,
@@ -158,15 +159,29 @@ def fast_tree_size(problem: FactoredProblem, horizon: int, cap: int | None = Non
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    """``mabsense plan``: one decision of a fast planner at the file's prior."""
-    import numpy as np
+    """``mabsense plan``: one decision of a fast planner at the file's prior, in four steps:
+    parse the settings and the problem, check the sizes and the output files, run, write."""
+    settings, problem = _parse(args)
+    size = _check(args, settings, problem)
+    decision, warmup_seconds = _run(args, settings, problem, size)
+    _write(args, settings, decision, warmup_seconds)
+    return 0
 
+
+def _parse(args: argparse.Namespace) -> tuple[object, FactoredProblem]:
+    """Step 1: the planner's settings from its flags, and the problem file."""
     from mabsense.fast.model.problem import FactoredProblem
-    from mabsense.fast.search.limits import check_search, check_tree
-    from mabsense.fast.search.planners import plan, warm_up
 
     settings = _planner_settings(args)
-    problem = FactoredProblem.from_file(args.problem)
+    return settings, FactoredProblem.from_file(args.problem)
+
+
+def _check(args: argparse.Namespace, settings: object, problem: FactoredProblem) -> object:
+    """Step 2, before any allocation or search: the search's depth, tree and memory in
+    closed form (``fast.search.limits.check_search``), and that ``--tree`` and ``--trace``
+    can be written (one line naming the option, exit code 2)."""
+    from mabsense.fast.search.limits import check_search
+
     size = check_search(
         problem,
         settings,
@@ -177,6 +192,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
     )
     if args.tree is not None:
         writable_file(args.tree, "--tree")
+    if getattr(args, "trace", None) is not None:
+        writable_file(args.trace, "--trace")
+    return size
+
+
+def _run(
+    args: argparse.Namespace, settings: object, problem: FactoredProblem, size: object
+) -> tuple[object, float]:
+    """Step 3: compile or load the planner's kernels, then the decision (RTBSS with
+    ``--tree``: a first search sizes the tree, checked before it is recorded)."""
+    import numpy as np
+
+    from mabsense.fast.search.limits import check_tree
+    from mabsense.fast.search.planners import plan, warm_up
+
     warmup_seconds = warm_up(settings)
     if args.tree is not None and not size.tree_sized:  # RTBSS: sized by a first search
         first = plan(settings, problem, None, args.horizon, rng=np.random.default_rng(args.seed))
@@ -194,6 +224,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     )
     if args.tree is not None and decision.tree is None:
         raise UsageError(f"--tree: planner {args.planner} returns no search tree")
+    return decision, warmup_seconds
+
+
+def _write(
+    args: argparse.Namespace, settings: object, decision: object, warmup_seconds: float
+) -> None:
+    """Step 4: the files (``--tree``, ``--trace``), then the decision on stdout."""
     stats = decision.stats
     out = {
         "action": decision.action,
@@ -216,7 +253,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.json:
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
-        return 0
+        return
     print(f"{args.problem}: {settings} at T={args.horizon}")
     print(f"action {decision.action}, value {decision.value:.10f} nats")
     print(
@@ -242,7 +279,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(f"tree written to {args.tree}")
     if getattr(args, "trace", None) is not None:
         print(f"trace plotted to {args.trace}")
-    return 0
 
 
 def _write_files(args: argparse.Namespace, decision: object) -> None:

@@ -158,7 +158,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     }
     records = _run(spec, settings, args, meta, results)
     if records is None:
-        return EXIT_INTERRUPTED
+        raise SystemExit(EXIT_INTERRUPTED)
     _write(records, args, spec, meta, gif, report)
     return 0
 

@@ -23,8 +23,9 @@ only: the same records with one worker, N local processes or a Dask cluster
 seconds, every finished episode kept).
 
 Pieces and sizes (issue 23 item 2).  An episode record is stored as a head (every
-field but the steps, and ``step_rows``) and its steps in rows of at most
-:data:`STEPS_PER_ROW` steps (keys ``KEY#0``, ``KEY#1``...), in one transaction, so no
+field but the steps, and ``step_rows``; kind ``episodes``) and its steps in rows of at
+most :data:`STEPS_PER_ROW` steps (kind ``episode-steps``, keys ``KEY#0``, ``KEY#1``...),
+in one transaction, so no
 row grows with the episode (SQLite refuses rows above 1 GB) and a long episode is
 never one blob; :func:`select` joins them again.  :func:`check_episodes` refuses,
 before any work, episodes whose records would not fit in memory (they are all held
@@ -233,8 +234,10 @@ def run_episode(job: EpisodeJob) -> list[dict]:
     return out
 
 
-#: The kind of the episode records in a result store (``ResultStore.add_items``).
+#: The kind of the episode records in a result store (``ResultStore.add_items``), and of
+#: their steps (module docstring).
 KIND = "episodes"
+STEPS_KIND = "episode-steps"
 
 
 def store_key(config: str, instance: int, horizon: int, planner: str) -> str:
@@ -242,14 +245,14 @@ def store_key(config: str, instance: int, horizon: int, planner: str) -> str:
     return f"{config}|{instance}|{horizon}|{planner}"
 
 
-def pieces(rec: dict) -> list[tuple[str, dict]]:
-    """The stored rows of one record: its head and its steps in rows of STEPS_PER_ROW."""
+def pieces(rec: dict) -> tuple[tuple[str, dict], list[tuple[str, dict]]]:
+    """The stored rows of one record: its head, and its steps in rows of STEPS_PER_ROW."""
     key = store_key(rec["config"], rec["instance"], rec["horizon"], rec["planner"])
     steps = rec["steps"]
     rows = [steps[i : i + STEPS_PER_ROW] for i in range(0, len(steps), STEPS_PER_ROW)]
     head = {k: v for k, v in rec.items() if k != "steps"}
     head["step_rows"] = len(rows)
-    return [(key, head), *((f"{key}#{k}", {"steps": row}) for k, row in enumerate(rows))]
+    return (key, head), [(f"{key}#{k}", {"steps": row}) for k, row in enumerate(rows)]
 
 
 def _job_keys(job: EpisodeJob) -> list[str]:
@@ -272,13 +275,14 @@ def select(store: ResultStore, jobs: Sequence[EpisodeJob]) -> list[dict]:
     """The records of these jobs (a store may hold more), in store key order, each joined
     from its stored rows (module docstring; a record of an older store is one row)."""
     wanted = {k for job in jobs for k in _job_keys(job)}
-    rows = store.items(KIND)
+    heads = store.items(KIND)
+    steps = store.items(STEPS_KIND)
     out = []
-    for key in sorted(wanted & rows.keys()):
-        head = dict(rows[key])
+    for key in sorted(wanted & heads.keys()):
+        head = dict(heads[key])
         n = head.pop("step_rows", None)
         if n is not None:
-            head["steps"] = [s for k in range(n) for s in rows[f"{key}#{k}"]["steps"]]
+            head["steps"] = [s for k in range(n) for s in steps[f"{key}#{k}"]["steps"]]
         out.append(head)
     return out
 
@@ -344,8 +348,10 @@ def run_jobs(
         return
     work = runner.Work(run_episode, functools.partial(warm, _planners(todo)), _name, "episode")
 
-    def keep(records: list[dict]) -> None:
-        store.add_items(KIND, [row for r in records for row in pieces(r)])
+    def keep(records: list[dict]) -> None:  # the steps first: a stored head has its steps
+        split = [pieces(r) for r in records]
+        store.add_items(STEPS_KIND, [row for _, rows in split for row in rows])
+        store.add_items(KIND, [head for head, _ in split])
 
     runner.run(
         todo,

@@ -225,8 +225,10 @@ def run_tasks(
     and ``runner.TaskFailed`` when a task fails, every finished task stored first."""
     work = runner.Work(solve_task, warm, _name, unit="task")
 
-    def keep(result: TaskResult) -> None:
-        store.add(result.records, result.occupancy)
+    def keep(result: TaskResult) -> None:  # the brackets first: a task with records has them
+        if result.occupancy:
+            store.add_occupancy(result.occupancy)
+        store.add(result.records)
 
     runner.run(
         todo,

@@ -491,16 +491,18 @@ class ResultStore:
             )
 
     # -- decision records -------------------------------------------------------
-    def add(self, records: Iterable[dict], occupancy: Iterable[dict] = ()) -> None:
-        """Store a task's records and its exact occupancy brackets, in one transaction."""
+    def add(self, records: Iterable[dict]) -> None:
+        """Store records (a task's records in one transaction)."""
         rows = [
             (r["config"], r["instance"], r["horizon"], r["planner"], json.dumps(r, sort_keys=True))
             for r in records
         ]
         self.db.executemany("INSERT OR REPLACE INTO records VALUES (?, ?, ?, ?, ?)", rows)
-        items = [(OCCUPANCY, occupancy_key(b), json.dumps(b, sort_keys=True)) for b in occupancy]
-        self.db.executemany("INSERT OR REPLACE INTO items VALUES (?, ?, ?)", items)
         self.db.commit()
+
+    def add_occupancy(self, brackets: Iterable[dict]) -> None:
+        """Store a task's exact occupancy brackets (runs/occupancy.py), in one transaction."""
+        self.add_items(OCCUPANCY, [(occupancy_key(b), b) for b in brackets])
 
     def done(self, task: Task) -> bool:
         """Whether every record of a task, and every occupancy bracket it carries, is stored."""
