@@ -44,16 +44,19 @@ def timeless(records: list[dict]) -> list[dict]:
 
 
 class Tripwire(ResultStore):
-    """A store that sends itself ``signals`` SIGINTs right after its ``after``-th task."""
+    """A store that sends itself ``signals`` SIGINTs right after its ``after``-th task
+    (``signalled``: the monotonic clock then)."""
 
     def __init__(self, path: Path, after: int, signals: int) -> None:
         super().__init__(path)
         self.after, self.signals, self.added = after, signals, 0
+        self.signalled = float("nan")
 
     def add(self, records: list[dict]) -> None:
         super().add(records)
         self.added += 1
         if self.added == self.after:
+            self.signalled = time.monotonic()
             for _ in range(self.signals):
                 os.kill(os.getpid(), signal.SIGINT)
 
@@ -72,10 +75,9 @@ def test_interrupt_keeps_finished_tasks_and_resumes_identically(
     workers: int, signals: int, tmp_path: Path, uninterrupted: list[dict]
 ) -> None:
     store = Tripwire(tmp_path / "results.sqlite", after=2, signals=signals)
-    start = time.monotonic()
     with pytest.raises(Interrupted) as info:
         run_tasks(tasks(PLAN), store, workers=workers, progress=False)
-    assert time.monotonic() - start < STOP_BOUND
+    assert time.monotonic() - store.signalled < STOP_BOUND
     assert not multiprocessing.active_children()  # every worker ended
     assert info.value.stored >= 2
     assert info.value.stored == len(tasks(PLAN)) - len(store.todo(PLAN))
@@ -194,10 +196,11 @@ def test_interrupt_on_a_dask_cluster(
     """The same with --scheduler: the pending futures are cancelled, the client closed."""
     with dask_cluster() as cluster:
         store = Tripwire(tmp_path / "results.sqlite", after=2, signals=2)
-        start = time.monotonic()
         with pytest.raises(Interrupted) as info:
             run_tasks(tasks(PLAN), store, scheduler=cluster.scheduler_address, progress=False)
-        assert time.monotonic() - start < STOP_BOUND
+        # From the first SIGINT: the workers' warm-up before it (loading the kernels in
+        # two fresh processes) is no part of the stop.
+        assert time.monotonic() - store.signalled < STOP_BOUND
     assert info.value.stored == len(tasks(PLAN)) - len(store.todo(PLAN)) >= 2
     run_tasks(store.todo(PLAN), store, progress=False)
     assert timeless(store.records(PLAN)) == uninterrupted

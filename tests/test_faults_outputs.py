@@ -18,6 +18,8 @@ from mabsense.cli import main
 PROBLEMS = Path(__file__).parent / "problems"
 TWO = str(PROBLEMS / "two_cells_case1.json")
 GRID = str(PROBLEMS / "grid6x6_case1.json")
+#: A memory limit far below what 1000 steps of records take.
+MEMORY = ("--max-memory", "100K")
 
 
 @pytest.fixture(scope="module")
@@ -134,8 +136,7 @@ def test_reproduce_outputs_checked_before_the_run(
         (["simulate", GRID, "--planner", "index", "-T", "50"], "horizon"),
         (["simulate", GRID, "--planner", "pomcp", "-T", "6", "--sims", "100000000"], "sims"),
         (
-            ["simulate", GRID, "--planner", "greedy", "-T", "1", "--steps", "1000"]
-            + ["--max-memory", "100K"],
+            ["simulate", GRID, "--planner", "greedy", "-T", "1", "--steps", "1000", *MEMORY],
             "--steps",
         ),
         (["reproduce", "--case", "1", "--beliefs", "1", "--episodes", "1000000000"], "--episodes"),
@@ -150,6 +151,18 @@ def test_sizes_are_refused_before_work(
     assert not (tmp_path / "r").exists()
 
 
+def timeless(records: list[dict]) -> list[dict]:
+    """Episode records without their wall-clock fields (the only ones that may differ)."""
+    from mabsense.fast.simulate.episodes import CLOCK_KEYS
+
+    out = []
+    for r in records:
+        r = {k: v for k, v in r.items() if k not in CLOCK_KEYS}
+        r["steps"] = [{k: v for k, v in s.items() if k != "seconds"} for s in r["steps"]]
+        out.append(r)
+    return out
+
+
 def test_a_long_episode_is_stored_in_bounded_rows(
     tmp_path: Path, capsys: pytest.CaptureFixture, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -162,10 +175,10 @@ def test_a_long_episode_is_stored_in_bounded_rows(
     argv = ["simulate", TWO, "--planner", "random", "-T", "1", "--steps", "25", "--json"]
     argv += ["--quiet"]
     assert main([*argv, "--results", str(tmp_path / "whole")]) == 0
-    whole = json.loads(capsys.readouterr().out)
+    whole = json.loads(capsys.readouterr().out)["episodes"]
     monkeypatch.setattr(ep, "STEPS_PER_ROW", 10)
     assert main([*argv, "--results", str(tmp_path / "rows")]) == 0
-    assert json.loads(capsys.readouterr().out) == whole
+    assert timeless(json.loads(capsys.readouterr().out)["episodes"]) == timeless(whole)
     db = sqlite3.connect(tmp_path / "rows" / "simulate.sqlite")
     rows = db.execute("SELECT data FROM items WHERE kind = ?", (ep.STEPS_KIND,)).fetchall()
     db.close()
