@@ -128,3 +128,29 @@ print(mabsense.fast.search.planners.__file__)
     assert done.returncode == 0, done.stderr
     for line in done.stdout.split():
         assert Path(line).is_relative_to(site), line
+
+
+def test_the_installed_wheel_ships_the_benchmark_problem(wheel: Path, tmp_path: Path) -> None:
+    """The ``cli`` benchmark's problem file is package data (issue 17 item 4): installed
+    from the wheel, outside the checkout, it loads through importlib.resources."""
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    code = """
+import json
+from mabsense.fast.experiments.bench.cli import PROBLEM, shipped_problem
+with shipped_problem() as path:
+    problem = json.loads(path.read_text())
+print(path)
+print(PROBLEM, problem["grid"])
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    path, shown = done.stdout.strip().splitlines()
+    assert Path(path).is_relative_to(site), path
+    assert shown == "paper_6x6_case1.json [6, 6]"
