@@ -35,6 +35,9 @@ TWO = str(PROBLEMS / "two_cells_case1.json")
 PROMPT = 20.0
 #: Seconds within which an interrupted command must have exited.
 STOP = 10.0
+#: The rows of a certificates store (``_stored``'s table: the store keeps its rows in
+#: ``items``, by kind).
+CERTIFICATES = "items WHERE kind = 'certificates'"
 
 
 @dataclass
@@ -326,7 +329,7 @@ class Probes:
         try:
             deadline = time.monotonic() + 300
             db = folder / "certificates.sqlite"
-            while _stored(db, "certificates") == 0 and time.monotonic() < deadline:
+            while _stored(db, CERTIFICATES) == 0 and time.monotonic() < deadline:
                 time.sleep(0.1)
             return refused(["certify", "--results", str(folder), "--quiet"], "in use")
         finally:
@@ -346,7 +349,7 @@ class Probes:
         )
         db = folder / "certificates.sqlite"
         deadline = time.monotonic() + 300
-        while _stored(db, "certificates") == 0 and time.monotonic() < deadline:
+        while _stored(db, CERTIFICATES) == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=60)
@@ -362,7 +365,7 @@ class Probes:
         shutil.copytree(self.big(), folder)
         (folder / "certificates.sqlite").unlink(missing_ok=True)
         argv = ["certify", "--results", str(folder), "--workers", "2", "--quiet"]
-        return interrupted(argv, folder / "certificates.sqlite", "certificates", signals)
+        return interrupted(argv, folder / "certificates.sqlite", CERTIFICATES, signals)
 
     def certify_ctrl_c_once(self) -> str | None:
         return self._certify_interrupt(1)

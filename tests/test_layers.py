@@ -119,6 +119,42 @@ def test_help_and_argument_errors_load_nothing_heavy(argv: list[str]) -> None:
     assert _loaded(code) == []
 
 
+#: Prints the numba kernels of mabsense compiled or loaded from the cache in this
+#: process (a dispatcher with a signature); [] when numba was never imported.
+_KERNELS_PROBE = """
+import sys
+kernels = []
+if "numba" in sys.modules:
+    from numba.core.dispatcher import Dispatcher
+    kernels = sorted(
+        f"{m.__name__}.{n}"
+        for m in list(sys.modules.values())
+        if getattr(m, "__name__", "").startswith("mabsense")
+        for n, v in list(vars(m).items())
+        if isinstance(v, Dispatcher) and v.signatures
+    )
+print(kernels)
+"""
+
+
+def test_a_reproduce_with_every_result_stored_compiles_nothing(tmp_path: Path) -> None:
+    """Issue 17 item 8: a rerun that finds every task, measurement and episode stored
+    compiles (or loads) no kernel: no warm-up when no job is left.  (Its size check
+    imports fast/model/problem.py, which imports numba; nothing is compiled.)"""
+    results = tmp_path / "run"
+    argv = ["reproduce", "--case", "1", "--beliefs", "1", "--horizons", "1", "--quiet"]
+    argv += ["--results", str(results), "--reports", str(results / "reports")]
+    first = subprocess.run(
+        [sys.executable, "-m", "mabsense", *argv], capture_output=True, text=True, check=False
+    )
+    assert first.returncode == 0, first.stderr[-2000:]
+    code = f"from mabsense.cli import main\nassert main({argv!r}) == 0\n{_KERNELS_PROBE}"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert "already stored" in done.stderr
+
+
 def _strings(path: Path) -> list[tuple[int, str]]:
     """The string constants of a module that are not docstrings."""
     tree = ast.parse(path.read_text(), filename=str(path))

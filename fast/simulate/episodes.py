@@ -49,7 +49,6 @@ import numpy as np
 from mabsense.fast.experiments.runs import runner
 from mabsense.fast.experiments.runs.plan import Task
 from mabsense.fast.search.registry import planner_label
-from mabsense.fast.simulate.loop import STEP_KEYS
 
 if TYPE_CHECKING:
     from mabsense.fast.experiments.runs.store import ResultStore
@@ -212,6 +211,8 @@ def record(job: EpisodeJob, trajectory: Trajectory) -> dict:
 def episode_json(rec: dict) -> dict:
     """The episode object of ``mabsense simulate --json``: ``planner``, ``seed``,
     ``steps`` (keys ``loop.STEP_KEYS``), ``total_reward``, ``discounted_reward``."""
+    from mabsense.fast.simulate.loop import STEP_KEYS  # the loop's kernels: on use only
+
     return {
         "planner": rec["planner"],
         "seed": rec["seed"],

@@ -47,20 +47,11 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
-from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
 from mabsense.fast.experiments.runs.plan import RTBSS_BOUNDS
 from mabsense.fast.search.bound_registry import bound_named
-from mabsense.fast.search.planners import (
-    POMCP,
-    RTBSS,
-    Anytime,
-    Decision,
-    Exhaustive,
-    Index,
-    Planner,
-    plan,
-    warm_up,
-)
+from mabsense.fast.search.decision import Decision
+from mabsense.fast.search.registry import Planner
+from mabsense.fast.search.settings import POMCP, RTBSS, Anytime, Exhaustive, Index
 
 __all__ = [
     "KIND",
@@ -167,7 +158,11 @@ def _reached(name: str, d: Decision) -> bool:
 
 
 def _warm(plan_: ScalingPlan) -> None:
-    """Compile or load every kernel the report times, on the largest grid."""
+    """Compile or load every kernel the report times, on the largest grid (the kernels
+    load here, not on import: a rerun with the measurements stored loads no numba)."""
+    from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
+    from mabsense.fast.search.planners import plan, warm_up
+
     warm_up()
     problem = grid_problem(plan_.seed, "1", max(plan_.grids))
     b = random_beliefs(problem, 1, np.random.default_rng(0))[0]
@@ -178,6 +173,9 @@ def _warm(plan_: ScalingPlan) -> None:
 
 def measure(plan_: ScalingPlan) -> dict[int, dict[str, dict[int, Cell]]]:
     """{grid: {planner: {T: Cell}}} (module docstring)."""
+    from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
+    from mabsense.fast.search.planners import plan
+
     _warm(plan_)
     out: dict[int, dict[str, dict[int, Cell]]] = {}
     for size in plan_.grids:
