@@ -90,6 +90,7 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import LazyBelief, check_belief
 from mabsense.fast.search.arm import (
     ARM_FIELDS,
@@ -109,7 +110,6 @@ from mabsense.fast.search.arm import (
     register_bound_point,
     twig_value,
 )
-from mabsense.reference.value_iteration import check_horizon
 from mabsense.reference.whittle import GRID_POINTS
 
 if TYPE_CHECKING:
