@@ -65,7 +65,15 @@ def git_revision() -> str:
 
 #: Options whose value is a path: recorded relative to the working directory, or
 #: as a placeholder when outside it (no machine path enters a report).
-PATH_OPTIONS = ("--results", "--reports", "--out", "--counterexamples", "--report", "--gif")
+PATH_OPTIONS = (
+    "--results",
+    "--reports",
+    "--out",
+    "--counterexamples",
+    "--report",
+    "--gif",
+    "--family",
+)
 
 
 def portable_command(prog: str, argv: Sequence[str], cwd: Path | None = None) -> str:

@@ -284,8 +284,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     Everything is checked before the store is touched (:func:`_check`); then the store
     is locked and bound to the plan (``runs.store.ResultStore.claim``).  Ctrl-C stops
     the run within seconds, keeps every finished task and prints the command that
-    resumes (exit code 130).
+    resumes (exit code 130).  With ``--family``: fast/experiments/families/cli.py.
     """
+    if getattr(args, "family", None):
+        from mabsense.fast.experiments.families.cli import reproduce
+
+        return reproduce(args)
     run = _reproduction(args)
     out = _check(args, run)
     stopped = _run(args, run, out)
@@ -297,7 +301,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """``mabsense report``: rewrite the reports from a store alone, stating its coverage."""
+    """``mabsense report``: rewrite the reports from a store alone, stating its coverage
+    (with ``--family``: those families' reports, fast/experiments/families/cli.py)."""
+    if getattr(args, "family", None):
+        from mabsense.fast.experiments.families.cli import report
+
+        return report(args)
     from mabsense.fast.experiments.paper.cases import write_reports
     from mabsense.fast.experiments.reports.coverage import coverage
     from mabsense.fast.experiments.reports.scaling import write_stored_scaling
@@ -350,6 +359,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ``--results`` options to ``certify`` (registered by mabsense.reference.certify.cli)."""
     from mabsense.fast.experiments.bench.kinds import add_bench_options
     from mabsense.fast.experiments.certify.cli import extend
+    from mabsense.fast.experiments.families.export import register as register_export
 
     p = sub.add_parser("reproduce", help="run the paper's experiments and write the reports")
     p.add_argument("--full", action="store_true", help="the paper's sizes (1000 beliefs, T=1..6)")
@@ -393,6 +403,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="SECONDS",
         help="wait this long for another run holding the store (default 0: refuse at once)",
     )
+    _family_option(p, "run this family (a TOML file or a shipped family's name; repeatable)")
     p.set_defaults(run=cmd_reproduce)
 
     p = sub.add_parser("report", help="rewrite the reports from stored results alone")
@@ -401,6 +412,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--reports",
         help="folder of the reports (default: reports for a --full run, else RESULTS/reports)",
     )
+    _family_option(p, "rewrite this family's report (repeatable)")
     p.set_defaults(run=cmd_report)
 
     p = sub.add_parser("bench", help="benchmarks of the exact reference and the fast planners")
@@ -408,3 +420,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=cmd_bench)
 
     extend(sub.choices["certify"])
+    register_export(sub)
+
+
+def _family_option(p: argparse.ArgumentParser, help: str) -> None:
+    """``--family FILE`` (repeatable): fast/experiments/families/."""
+    p.add_argument("--family", action="append", metavar="FILE", help=help)

@@ -49,15 +49,14 @@ class Coverage:
 
 def coverage(records: Iterable[dict], plan: Plan) -> Coverage:
     """The :class:`Coverage` of ``records`` (already restricted to ``plan``) against ``plan``."""
-    from mabsense.fast.experiments.runs.plan import planner_names
+    from mabsense.fast.experiments.runs.plan import pairs
 
     count: dict[tuple[str, int], int] = defaultdict(int)
     for r in records:
         count[(r["config"], r["instance"])] += 1
     by_config = {}
-    hs = len(set(plan.horizons))
     for c in plan.configs:
-        want = hs * len(set(planner_names(c, plan)))
+        want = len(set(pairs(c, plan)))
         done = sum(1 for (config, _), n in count.items() if config == c and n >= want)
         by_config[c] = (done, plan.beliefs)
     return Coverage(

@@ -15,6 +15,11 @@ Conventions (also stated in the reports):
 * a bound is *invalid* at an instance when its root value is below V*(b) by
   more than 1e-9 (``bound_gap`` > 1e-9).
 
+The generic sections of a family's report (fast/experiments/families/report.py) are
+:func:`agreement`, :func:`losses`, :func:`nodes_and_time`, :func:`root_bounds` and
+:func:`bound_violations`: they take any planners, and only the records that carry a
+score (a family's records above its reference's horizons carry none).
+
 Wall-clock tables carry :data:`WALL_CLOCK` in their caption or heading: the only
 tables two runs of the same command may differ in (fast/experiments/verify.py
 compares every other cell).
@@ -32,7 +37,7 @@ from typing import TYPE_CHECKING
 from tabulate import tabulate
 
 from mabsense.fast.experiments.reports.coverage import mark, planned_for
-from mabsense.fast.experiments.reports.stats import wilson_interval
+from mabsense.fast.experiments.reports.stats import Z95, wilson_interval
 from mabsense.fast.experiments.runs.decisions import AGREE_TOL
 from mabsense.fast.experiments.runs.plan import RTBSS_BOUNDS
 from mabsense.fast.search.bound_registry import bound_named
@@ -45,12 +50,16 @@ __all__ = [
     "BOUND_NAMES",
     "WALL_CLOCK",
     "agreement",
+    "bound_violations",
     "group",
     "horizons",
+    "losses",
     "mean",
+    "mean_interval",
     "nodes_and_time",
     "num",
     "pct",
+    "root_bounds",
     "run_time",
     "save_figure",
     "table",
@@ -302,4 +311,92 @@ def run_time(
         "",
         table(rows, ["configuration", *planners, "total"]),
         "",
+    ]
+
+
+def scored(records: Iterable[dict]) -> list[dict]:
+    """The records scored against the exhaustive optimum (``agree`` is not None)."""
+    return [r for r in records if r.get("agree") is not None]
+
+
+def mean_interval(values: list[float]) -> tuple[float, float, float]:
+    """The mean and its 95% interval mean -+ z s / sqrt(n) (s the sample standard
+    deviation; the interval is the mean itself for one value)."""
+    m = mean(values)
+    if len(values) < 2:
+        return m, m, m
+    half = Z95 * statistics.stdev(values) / len(values) ** 0.5
+    return m, m - half, m + half
+
+
+def losses(records: list[dict], planners: list[str], planned: int | None = None) -> list[str]:
+    """Rows: planner; columns: T; cells: mean loss V*(b) - Q*(b, a) over every scored
+    decision [95% interval] / worst loss (scored records only)."""
+    by = group(scored(records), "planner", "horizon")
+    hs = horizons(scored(records))
+    rows = []
+    for p in planners:
+        cells = []
+        for t in hs:
+            rs = by.get((p, t), [])
+            if not rs:
+                cells.append("-")
+                continue
+            m, lo, hi = mean_interval([r["loss"] for r in rs])
+            text = f"{m:.2e} [{lo:.2e}, {hi:.2e}] / {max(r['loss'] for r in rs):.2e}"
+            cells.append(mark(text, len(rs), planned))
+        rows.append([p, *cells])
+    return [table(rows, ["planner", *[f"T={t}" for t in hs]]), ""]
+
+
+def root_bounds(records: list[dict], planned: int | None = None) -> list[str]:
+    """Per planner with a root upper bound and T: mean / worst (smallest) U(b) - V*(b)
+    (scored records only; a negative value is a bound below V*)."""
+    rs = [r for r in scored(records) if "root_bound" in r]
+    by = group(rs, "planner", "horizon")
+    hs = horizons(rs)
+    planners = sorted({r["planner"] for r in rs}, key=label_order)
+    rows = []
+    for p in planners:
+        cells = []
+        for t in hs:
+            sub = by.get((p, t), [])
+            gaps = [-r["bound_gap"] for r in sub]
+            text = f"{mean(gaps):.2e} / {min(gaps):.2e}" if gaps else "-"
+            cells.append(mark(text, len(sub), planned) if sub else text)
+        rows.append([p, *cells])
+    if not rows:
+        return ["No planner of this family reports a root upper bound at a scored horizon.", ""]
+    return [table(rows, ["planner", *[f"T={t}" for t in hs]]), ""]
+
+
+def bound_violations(records: list[dict], limit: int = 200) -> list[str]:
+    """Every scored decision whose root upper bound fell below V*(b) by more than
+    AGREE_TOL, with its instance number (at most ``limit`` rows listed, all counted)."""
+    bad = sorted(
+        (r for r in scored(records) if r.get("bound_gap", 0) > AGREE_TOL),
+        key=lambda r: (label_order(r["planner"]), r["horizon"], r["instance"]),
+    )
+    if not bad:
+        return ["No root upper bound fell below V* in the scored decisions.", ""]
+    counts = group(bad, "planner", "horizon")
+    totals = group(scored(records), "planner", "horizon")
+    count_rows = [
+        [p, t, f"{len(rs)}/{len(totals[(p, t)])}"]
+        for (p, t), rs in sorted(counts.items(), key=lambda kv: (label_order(kv[0][0]), kv[0][1]))
+    ]
+    detail = [
+        [r["instance"], r["horizon"], r["planner"], f"{r['bound_gap']:.3e}", f"{r['loss']:.3e}"]
+        for r in bad[:limit]
+    ]
+    more = [f"({len(bad) - limit} more not listed.)", ""] if len(bad) > limit else []
+    return [
+        table(count_rows, ["planner", "T", "bound below V*"]),
+        "",
+        "bound gap = V*(b) - U(b) at the root (> 0: the bound is invalid); loss = V*(b) - "
+        "Q*(b, a). Replay one with `mabsense export --family FILE --instance I`.",
+        "",
+        table(detail, ["instance", "T", "planner", "bound gap", "loss"]),
+        "",
+        *more,
     ]

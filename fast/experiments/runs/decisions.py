@@ -18,6 +18,14 @@ occupancy bracket (module ``occupancy``).
 Dask, progress, interrupts) and stores each task's records, and its brackets, as
 soon as it finishes (module ``store``), so an interrupted run resumes where it
 stopped and the resumed store equals an uninterrupted one.
+
+A family's task (fast/experiments/families/) runs the same way on its own instances
+(``Task.rng_key``, ``Task.instance_spec``): POMCP's generator is drawn from
+``[*rng_key, i, T, n]`` (for the paper, ``rng_key`` = (seed, CONFIG_ID[c])), any other
+planner that draws from ``[*rng_key, i, T, crc32(label)]``; at a horizon where the
+exhaustive reference does not run (above the family's ``reference.up_to``) a record
+keeps its planner's own value and counts, and its score fields (``v_star``, ``q_star``,
+``loss``, ``agree``) are null.
 """
 
 from __future__ import annotations
@@ -27,12 +35,16 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from mabsense.fast.experiments.runs import runner
-from mabsense.fast.experiments.runs.plan import Plan, Task, planner_names
+from mabsense.fast.experiments.runs.plan import Plan, Task, pairs, planner_names
 from mabsense.fast.experiments.runs.store import ResultStore
 
 if TYPE_CHECKING:
+    import numpy as np
+
+    from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.decision import Decision
     from mabsense.fast.search.registry import Planner
+    from mabsense.reference.domains import Monitoring
 
 __all__ = [
     "AGREE_TOL",
@@ -74,49 +86,76 @@ def _settings(name: str) -> Planner:
 def solve_task(task: Task) -> TaskResult:
     """What one task stores: its records (:func:`run_task`) and its occupancy brackets."""
     from mabsense.fast.experiments.runs.occupancy import brackets
-    from mabsense.reference.paper import instance_rng, paper_instance
 
     records = run_task(task)
     if not task.occupancy:
         return TaskResult(task, records)
-    spec = paper_instance(instance_rng(task.seed, task.config, task.instance), task.config)
+    spec = task_instance(task)
     return TaskResult(task, records, brackets(spec, task.config, task.instance, task.occupancy))
 
 
-def run_task(task: Task) -> list[dict]:
-    """Solve one task's decisions: one record per horizon x planner."""
+def task_instance(task: Task) -> Monitoring:
+    """The exact instance of a task: ``Task.instance_spec`` drawn from
+    ``default_rng([*Task.rng_key, instance])``."""
     import numpy as np
 
+    from mabsense.reference.paper import draw_instance
+
+    rng = np.random.default_rng([*task.rng_key, task.instance])
+    return draw_instance(task.instance_spec(), rng)
+
+
+def _rng(task: Task, horizon: int, name: str, settings: object) -> np.random.Generator | None:
+    """The generator of a planner that draws (module docstring), else None."""
+    import zlib
+
+    import numpy as np
+
+    from mabsense.fast.search.registry import entry_for
+    from mabsense.fast.search.settings import POMCP
+
+    if isinstance(settings, POMCP):  # the budget keys POMCP's stream
+        return np.random.default_rng([*task.rng_key, task.instance, horizon, settings.simulations])
+    if entry_for(settings).needs_rng:
+        stream = zlib.crc32(name.encode())
+        return np.random.default_rng([*task.rng_key, task.instance, horizon, stream])
+    return None
+
+
+def run_task(task: Task) -> list[dict]:
+    """Solve one task's decisions: one record per (horizon, planner) of the task."""
     from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.planners import plan as run_planner
-    from mabsense.fast.search.settings import POMCP
-    from mabsense.reference.paper import CONFIG_ID, instance_rng, paper_instance
 
-    spec = paper_instance(instance_rng(task.seed, task.config, task.instance), task.config)
+    spec = task_instance(task)
     problem = FactoredProblem.from_monitoring(spec)
     belief = problem.initial_belief()
+    wanted = set(task.records_wanted())
     records = []
     for horizon in task.horizons:
         optimum = None
-        for name in task.planners:
-            settings, rng = _settings(name), None
-            if isinstance(settings, POMCP):  # the budget keys POMCP's stream
-                budget = settings.simulations
-                key = [task.seed, CONFIG_ID[task.config], task.instance, horizon, budget]
-                rng = np.random.default_rng(key)
+        for k, name in enumerate(p for p in task.planners if (horizon, p) in wanted):
+            settings = _settings(name)
+            rng = _rng(task, horizon, name, settings)
             decision = run_planner(settings, problem, belief, horizon, rng=rng)
-            if optimum is None:
+            if k == 0 and name == "exhaustive":
                 optimum = decision
             records.append(_record(task, spec.x0, horizon, name, decision, optimum))
     return records
 
 
 def _record(
-    task: Task, x0: int, horizon: int, name: str, decision: Decision, optimum: Decision
+    task: Task, x0: int, horizon: int, name: str, decision: Decision, optimum: Decision | None
 ) -> dict:
-    """One stored record, scored against the exhaustive optimum (module docstring)."""
-    v_star = optimum.value
-    q_star = optimum.q_values[decision.action]
+    """One stored record, scored against the exhaustive optimum (module docstring; no
+    optimum: the score fields are None)."""
+    if optimum is None:
+        v_star = q_star = loss = agree = None
+    else:
+        v_star = float(optimum.value)
+        q_star = float(optimum.q_values[decision.action])
+        loss = float(v_star - q_star)
+        agree = bool(q_star >= v_star - AGREE_TOL)
     record = {
         "config": task.config,
         "instance": task.instance,
@@ -125,10 +164,10 @@ def _record(
         "x0": x0,
         "action": int(decision.action),
         "value": float(decision.value),
-        "v_star": float(v_star),
-        "q_star": float(q_star),
-        "loss": float(v_star - q_star),
-        "agree": bool(q_star >= v_star - AGREE_TOL),
+        "v_star": v_star,
+        "q_star": q_star,
+        "loss": loss,
+        "agree": agree,
         "belief_nodes": int(decision.belief_nodes),
         "action_nodes": int(decision.action_nodes),
         "seconds": float(decision.seconds),
@@ -136,7 +175,8 @@ def _record(
     root_bound = decision.stats.get("root_bound")
     if root_bound is not None:
         record["root_bound"] = float(root_bound)
-        record["bound_gap"] = float(v_star - root_bound)
+        if v_star is not None:
+            record["bound_gap"] = float(v_star - root_bound)
     return record
 
 
@@ -147,54 +187,92 @@ def check_plan(
     max_memory: int | None = None,
     workers: int = 1,
     free_disk: int | None = None,
+    others: int = 0,
 ) -> int:
     """Refuse, in closed form and before anything is written, a plan too large to run.
 
-    Checks the largest horizon of every planner of the plan on the paper's grid from
-    its centre cell (the most actions, so the largest tree): depth, full tree
-    against ``max_nodes`` and the Whittle arm trees
-    (``fast.search.limits.check_search``); then the memory of the records (held
-    for the reports, RECORD_MEMORY each) and of ``workers`` searches against
-    ``max_memory`` (``mabsense.core.memory_limit``), and their disk space
-    (RECORD_DISK each) against ``free_disk``.  Raises ``LimitError`` naming the
-    option; returns the number of records of the plan.
+    Checks the largest horizon of every planner of the plan on the plan's grid from
+    its centre cell (a family's: a cell with the most neighbours; the most actions, so
+    the largest tree): depth, full tree against ``max_nodes`` and the Whittle arm
+    trees (``fast.search.limits.check_search``; a family's exhaustive reference at its
+    ``reference.up_to``); then the memory of the records (held for the reports,
+    RECORD_MEMORY each, ``others`` records of other plans of the run included) and of
+    ``workers`` searches against ``max_memory`` (``mabsense.core.memory_limit``), and
+    their disk space (RECORD_DISK each) against ``free_disk``.  Raises ``LimitError``
+    naming the option (a family's field); returns the number of records of the plan.
+    A family whose cells the fast planners do not take (n-state cells, a |Z|-ary
+    sensor) is refused with one line naming ``family.cells.states``.
     """
     from mabsense.core import LimitError, format_bytes, format_count, memory_limit
-    from mabsense.fast.model.problem import FactoredProblem
     from mabsense.fast.search.limits import check_search, search_memory
-    from mabsense.reference.paper import centre_cell, instance_rng, paper_instance
 
-    records = sum(
-        plan.beliefs * len(set(plan.horizons)) * len(planner_names(c, plan)) for c in plan.configs
-    )
-    horizon = max(plan.horizons)
-    config = plan.configs[0]
-    spec = paper_instance(instance_rng(plan.seed, config, 0), config).with_x0(centre_cell())
-    problem = FactoredProblem.from_monitoring(spec)
+    records = sum(plan.beliefs * len(pairs(c, plan)) for c in plan.configs)
+    problem = _largest_problem(plan)
+    family = plan.family
     search = 0
     for name in sorted({n for c in plan.configs for n in planner_names(c, plan)}):
         settings = _settings(name)
+        horizon = max(t for c in plan.configs for t, p in pairs(c, plan) if p == name)
+        field = "horizons" if family is None else "family.horizons"
+        if family is not None and name == "exhaustive":
+            field = "family.reference.up_to"
         try:
             check_search(problem, settings, horizon, max_nodes=max_nodes, max_memory=2**62)
         except LimitError as error:
-            raise LimitError("horizons", f"{name}: {str(error).split(': ', 1)[1]}") from None
+            raise LimitError(field, f"{name}: {str(error).split(': ', 1)[1]}") from None
         search = max(search, search_memory(problem, settings, horizon).total)
-    memory = records * RECORD_MEMORY + workers * search
+    memory = (records + others) * RECORD_MEMORY + workers * search
     limit, stated = memory_limit(max_memory)
     tasks_n = plan.beliefs * len(plan.configs)
+    field = "beliefs" if family is None else "family.beliefs"
     if memory > limit:
         raise LimitError(
-            "beliefs",
-            f"{format_count(tasks_n)} tasks with {format_count(records)} records need about "
-            f"{format_bytes(memory)} of memory for the reports and {workers} worker(s); {stated}",
+            field,
+            f"{format_count(tasks_n)} tasks with {format_count(records + others)} records need "
+            f"about {format_bytes(memory)} of memory for the reports and {workers} worker(s); "
+            f"{stated}",
         )
-    if free_disk is not None and records * RECORD_DISK > free_disk:
+    if free_disk is not None and (records + others) * RECORD_DISK > free_disk:
         raise LimitError(
-            "beliefs",
-            f"{format_count(records)} records need about {format_bytes(records * RECORD_DISK)} "
-            f"on disk; the --results folder has {format_bytes(free_disk)} free",
+            field,
+            f"{format_count(records + others)} records need about "
+            f"{format_bytes((records + others) * RECORD_DISK)} on disk; the --results folder "
+            f"has {format_bytes(free_disk)} free",
         )
     return records
+
+
+def _largest_problem(plan: Plan) -> FactoredProblem:
+    """The factored instance 0 of the plan's first configuration, from a cell with the
+    most actions (check_plan)."""
+    from mabsense.fast.model.problem import FactoredProblem
+    from mabsense.reference.model import ProblemError
+    from mabsense.reference.paper import centre_cell, instance_rng, paper_instance
+
+    family = plan.family
+    if family is None:
+        config = plan.configs[0]
+        spec = paper_instance(instance_rng(plan.seed, config, 0), config).with_x0(centre_cell())
+        return FactoredProblem.from_monitoring(spec)
+    spec = family.instance(0)
+    widest = max(range(spec.cells), key=lambda x: (len(spec.actions(x)), -x))
+    try:
+        return FactoredProblem.from_monitoring(spec.with_x0(widest))
+    except ProblemError as error:
+        planners = ", ".join(family.all_planners) or "none"
+        raise _cells_refused(family.name, planners, str(error)) from None
+
+
+def _cells_refused(name: str, planners: str, why: str) -> ValueError:
+    """The refusal of a family whose cells no planner of the run takes."""
+    from mabsense.core import LimitError
+
+    return LimitError(
+        "family.cells.states",
+        f"{name}: the planners {planners} take binary cells with one sensor "
+        f"({why.split(': ', 1)[-1][:120]}); export its instances (mabsense export) for "
+        "mabsense exact / certify",
+    )
 
 
 def warm() -> None:

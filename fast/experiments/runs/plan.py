@@ -13,18 +13,30 @@ reference's (reference/occupancy.py), seconds per belief at T = 4, so a plan bra
 a fixed, small subset.  The fast occupancy bound is not run (issue 17: slower than
 exhaustive search everywhere it was measured).
 
+A plan may instead run one *family* (fast/experiments/families/: :meth:`Plan.of_family`):
+its one configuration is the family's key, its horizons, instances, planners and seed
+are the family file's, its tasks carry the family's instance spec and generator key
+(instance i from ``default_rng([*Family.rng_key, i])``), and the exhaustive reference
+runs only up to the family's ``reference.up_to`` (:func:`pairs`).  Several family plans
+share one store: their keys differ.
+
 Importing this module is cheap (no numpy, no numba): the command line reads it.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from mabsense.fast.search.bound_registry import BOUNDS
 from mabsense.fast.search.registry import planner_label
 from mabsense.fast.search.settings import POMCP, RTBSS, Exhaustive
-from mabsense.reference.paper import CONFIGS
+from mabsense.reference.paper import CONFIG_ID, CONFIGS, InstanceSpec, paper_spec
+
+if TYPE_CHECKING:
+    from mabsense.fast.experiments.families.file import Family
 
 __all__ = [
     "CONFIGS",
@@ -36,6 +48,7 @@ __all__ = [
     "Task",
     "describe",
     "from_description",
+    "pairs",
     "planner_names",
     "tasks",
 ]
@@ -70,6 +83,19 @@ class Plan:
     pomcp_budgets: tuple[int, ...]
     seed: int
     occupancy: int = 0
+    family: Family | None = None
+
+    @classmethod
+    def of_family(cls, family: Family) -> Plan:
+        """The plan of one family (module docstring)."""
+        return cls(
+            configs=(family.key,),
+            horizons=family.horizons,
+            beliefs=family.beliefs,
+            pomcp_budgets=(),
+            seed=family.seed,
+            family=family,
+        )
 
     @classmethod
     def make(
@@ -117,7 +143,10 @@ class Plan:
 
 
 def describe(plan: Plan) -> dict:
-    """The JSON description of a plan, stored with its records."""
+    """The JSON description of a plan, stored with its records (a family plan's: its
+    family's normalised content)."""
+    if plan.family is not None:
+        return {"family": json.loads(plan.family.content)}
     return {
         "configs": list(plan.configs),
         "horizons": list(plan.horizons),
@@ -130,6 +159,10 @@ def describe(plan: Plan) -> dict:
 
 def from_description(data: dict) -> Plan:
     """The plan of a stored description (inverse of :func:`describe`)."""
+    if "family" in data:
+        from mabsense.fast.experiments.families.file import family_of_content
+
+        return Plan.of_family(family_of_content(data["family"]))
     return Plan(
         configs=tuple(data["configs"]),
         horizons=tuple(data["horizons"]),
@@ -143,16 +176,33 @@ def from_description(data: dict) -> Plan:
 def planner_names(config: str, plan: Plan) -> list[str]:
     """The planners run on a configuration, by their labels (fast/search/registry.py), in
     record order (exhaustive first)."""
+    if plan.family is not None:
+        return list(plan.family.all_planners)
     settings = [Exhaustive(), *(RTBSS(b) for b in RTBSS_BOUNDS)]
     if config == "1":
         settings += [POMCP(n) for n in plan.pomcp_budgets]
     return [planner_label(s) for s in settings]
 
 
+def pairs(config: str, plan: Plan) -> list[tuple[int, str]]:
+    """The (horizon, planner) of every record of a task of ``config``: every horizon with
+    every planner, but a family's exhaustive reference only up to ``reference.up_to``."""
+    if plan.family is not None:
+        return list(plan.family.pairs())
+    names = planner_names(config, plan)
+    return [(t, p) for t in sorted(set(plan.horizons)) for p in names]
+
+
 @dataclass(frozen=True)
 class Task:
     """One instance of one configuration, at every horizon of the plan; ``occupancy``: the
-    horizons at which it also computes the exact occupancy bracket."""
+    horizons at which it also computes the exact occupancy bracket.
+
+    A family's task also carries ``key`` (its generator key before the instance number),
+    ``spec`` (how its instance is drawn) and ``wanted`` (its (horizon, planner) records);
+    a paper task leaves them empty: ``(seed, CONFIG_ID[config])``, the paper's case and
+    every horizon with every planner.
+    """
 
     config: str
     instance: int
@@ -160,10 +210,43 @@ class Task:
     planners: tuple[str, ...]
     seed: int
     occupancy: tuple[int, ...] = ()
+    key: tuple[int, ...] = ()
+    spec: InstanceSpec | None = None
+    wanted: tuple[tuple[int, str], ...] = ()
+
+    @property
+    def rng_key(self) -> tuple[int, ...]:
+        """The generator key of the task's instance, before the instance number."""
+        return self.key or (self.seed, CONFIG_ID[self.config])
+
+    def instance_spec(self) -> InstanceSpec:
+        """How the task's instance is drawn."""
+        return self.spec if self.spec is not None else paper_spec(self.config)
+
+    def records_wanted(self) -> tuple[tuple[int, str], ...]:
+        """The (horizon, planner) of every record of the task."""
+        if self.wanted:
+            return self.wanted
+        return tuple((t, p) for t in sorted(set(self.horizons)) for p in self.planners)
 
 
 def tasks(plan: Plan) -> list[Task]:
     """Every task of a plan, configuration by configuration."""
+    family = plan.family
+    if family is not None:
+        return [
+            Task(
+                family.key,
+                i,
+                family.horizons,
+                family.all_planners,
+                family.seed,
+                key=family.rng_key,
+                spec=family.instances,
+                wanted=family.pairs(),
+            )
+            for i in range(family.beliefs)
+        ]
     return [
         Task(c, i, plan.horizons, tuple(planner_names(c, plan)), plan.seed, plan.bracketed(i))
         for c in plan.configs

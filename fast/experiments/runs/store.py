@@ -48,7 +48,7 @@ from mabsense.fast.experiments.runs.plan import (
     Plan,
     Task,
     from_description,
-    planner_names,
+    pairs,
     tasks,
 )
 from mabsense.reference.paper import CONFIGS
@@ -80,7 +80,8 @@ DECISIONS = "decisions"
 #: The kind of the exact occupancy brackets a run's first instances carry
 #: (fast/experiments/runs/occupancy.py), keyed ``config|instance|horizon``.
 OCCUPANCY = "occupancy"
-#: Fields every decision record has, with their JSON types (runner._record).
+#: Fields every decision record has, with their JSON types (decisions._record; the score
+#: fields are null in a family's records above its reference's horizons).
 RECORD_FIELDS: dict[str, tuple[type, ...]] = {
     "config": (str,),
     "instance": (int,),
@@ -89,10 +90,10 @@ RECORD_FIELDS: dict[str, tuple[type, ...]] = {
     "x0": (int,),
     "action": (int,),
     "value": (float, int),
-    "v_star": (float, int),
-    "q_star": (float, int),
-    "loss": (float, int),
-    "agree": (bool,),
+    "v_star": (float, int, type(None)),
+    "q_star": (float, int, type(None)),
+    "loss": (float, int, type(None)),
+    "agree": (bool, type(None)),
     "belief_nodes": (int,),
     "action_nodes": (int,),
     "seconds": (float, int),
@@ -506,38 +507,34 @@ class ResultStore:
 
     def done(self, task: Task) -> bool:
         """Whether every record of a task, and every occupancy bracket it carries, is stored."""
-        horizons, planners = sorted(set(task.horizons)), sorted(set(task.planners))
-        (count,) = self.db.execute(
-            "SELECT COUNT(*) FROM records WHERE config = ? AND instance = ? "
-            f"AND horizon IN ({','.join('?' * len(horizons))}) "
-            f"AND planner IN ({','.join('?' * len(planners))})",
-            (task.config, task.instance, *horizons, *planners),
-        ).fetchone()
+        wanted = set(task.records_wanted())
+        rows = self.db.execute(
+            "SELECT horizon, planner FROM records WHERE config = ? AND instance = ?",
+            (task.config, task.instance),
+        )
+        count = sum((h, p) in wanted for h, p in rows)
         keys = self.keys(OCCUPANCY)
         brackets = all(
             occupancy_key({"config": task.config, "instance": task.instance, "horizon": t}) in keys
             for t in task.occupancy
         )
-        return count == len(horizons) * len(planners) and brackets
+        return count == len(wanted) and brackets
 
     def done_tasks(self, plan: Plan) -> set[tuple[str, int]]:
         """(config, instance) of every task of ``plan`` whose records are all stored
         (one query per configuration, not one per task)."""
         done = set()
-        horizons = sorted(set(plan.horizons))
         for config in plan.configs:
-            planners = sorted(set(planner_names(config, plan)))
+            wanted = set(pairs(config, plan))
             rows = self.db.execute(
-                "SELECT instance, planner, COUNT(*) FROM records WHERE config = ? AND instance < ? "
-                f"AND horizon IN ({','.join('?' * len(horizons))}) "
-                f"AND planner IN ({','.join('?' * len(planners))}) GROUP BY instance, planner",
-                (config, plan.beliefs, *horizons, *planners),
+                "SELECT instance, horizon, planner FROM records WHERE config = ? AND instance < ?",
+                (config, plan.beliefs),
             )
             count: dict[int, int] = {}
-            for i, _, n in rows:
-                if n == len(horizons):
+            for i, h, p in rows:
+                if (h, p) in wanted:
                     count[i] = count.get(i, 0) + 1
-            done.update((config, i) for i, n in count.items() if n == len(planners))
+            done.update((config, i) for i, n in count.items() if n == len(wanted))
         keys = self.keys(OCCUPANCY)
         return {
             (c, i)
@@ -575,22 +572,24 @@ class ResultStore:
         Every record is validated (:data:`RECORD_FIELDS`); a damaged one raises
         :class:`StoreError` naming it.
         """
+        where, args = "", ()
+        if plan is not None:
+            where, args = f"WHERE config IN ({','.join('?' * len(plan.configs))}) ", plan.configs
         rows = self.db.execute(
-            "SELECT config, instance, horizon, planner, data FROM records "
-            "ORDER BY config, instance, horizon, planner"
+            f"SELECT config, instance, horizon, planner, data FROM records {where}"
+            "ORDER BY config, instance, horizon, planner",
+            args,
         )
         records = [self._decode(row[:4], row[4]) for row in rows]
         if plan is None:
             return records
-        horizons = set(plan.horizons)
-        planners = {c: set(planner_names(c, plan)) for c in plan.configs}
+        wanted = {c: set(pairs(c, plan)) for c in plan.configs}
         return [
             r
             for r in records
-            if r["config"] in planners
+            if r["config"] in wanted
             and r["instance"] < plan.beliefs
-            and r["horizon"] in horizons
-            and r["planner"] in planners[r["config"]]
+            and (r["horizon"], r["planner"]) in wanted[r["config"]]
         ]
 
     def occupancy(self, plan: Plan) -> list[dict]:
