@@ -423,3 +423,26 @@ def test_n_state_families_export_to_the_exact_reference_and_refuse_fast_planners
     bad = small(tmp_path, NSTATE.replace('["0", "4/5", "1/5"]', '["0", "4/5", "1/4"]'), "b.toml")
     with pytest.raises(FamilyError, match=r"family\.cells\.sensed: sensed\[0\]"):
         load(bad)
+
+
+def test_verify_reruns_a_family_report(tmp_path: Path) -> None:
+    """verify --family reruns a family and matches its report; an edited cell fails."""
+    from mabsense.fast.experiments import verify
+
+    family = small(tmp_path, RUN, "run.toml")
+    reports = tmp_path / "reports"
+    assert (
+        reproduce(
+            "--family", str(family), "--results", str(tmp_path / "r"), "--reports", str(reports)
+        )
+        == 0
+    )
+    argv = ["--family", str(family), "--reports", str(reports), "--workers", "1"]
+    assert verify.main(argv) == 0
+    path = reports / "families" / "run.md"
+    text = path.read_text()
+    row = next(line for line in text.splitlines() if line.startswith("| rtbss-pk "))
+    cells = row.split("|")
+    cells[2] = " changed" + cells[2]  # the first T column of rtbss-pk's agreement row
+    path.write_text(text.replace(row, "|".join(cells), 1))
+    assert verify.main(argv) == 1

@@ -1,6 +1,7 @@
 """Check that the committed reports are the output of the committed code.
 
     python -m mabsense.fast.experiments.verify [--workers 2] [--skip-theory]
+    python -m mabsense.fast.experiments.verify --family FILE [--family FILE ...]
 
 reruns the experiments of ``mabsense reproduce --full`` (the case experiments
 only: the closed-loop study and the scaling report are not rerun) into a
@@ -12,6 +13,10 @@ reruns ``mabsense theory`` with the seed and instance count recorded in
 reports/theory.md and compares its tables the same way.  The first differing
 cell fails the check (exit code 1) with its file, section, row and column.
 CI runs it after the tests (.ci/run).
+
+With ``--family`` (a family file or a shipped family's name; fast/experiments/families/)
+it reruns those families alone, each into a temporary store, and compares the tables of
+their committed reports (REPORTS/families/NAME.md) with the fresh ones the same way.
 """
 
 from __future__ import annotations
@@ -121,6 +126,26 @@ def _rerun_cases(store_path: Path, folder: Path, workers: int) -> None:
     write_reports(records, _report_meta(meta), folder, plan=plan)
 
 
+def _rerun_family(source: str, tmp: Path, workers: int) -> tuple[str, str]:
+    """Rerun one family into a store under ``tmp``; (report name, fresh report text)."""
+    from mabsense.fast.experiments.families.cli import family_plans, write_reports
+    from mabsense.fast.experiments.families.report import report_path
+    from mabsense.fast.experiments.runs.decisions import run_tasks
+    from mabsense.fast.experiments.runs.store import ResultStore
+
+    (plan,) = family_plans([source])
+    path = tmp / plan.family.name / "results.sqlite"
+    store = ResultStore(path)
+    try:
+        run_tasks(store.todo(plan), store, workers=workers, progress=False)
+    finally:
+        store.close()
+    folder = tmp / plan.family.name / "reports"
+    write_reports(path, [plan], folder)
+    name = report_path("", plan.family).as_posix()
+    return name, report_path(folder, plan.family).read_text()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Rerun, compare, print the first difference; exit 0 (equal), 1 (differ)."""
     from mabsense.cli import main as mabsense
@@ -129,9 +154,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="for the rerun (default 2)")
     parser.add_argument("--reports", default=str(ROOT / "reports"), help="committed reports")
     parser.add_argument("--skip-theory", action="store_true", help="do not rerun the theory")
+    parser.add_argument(
+        "--family", action="append", metavar="FILE", help="rerun this family only (repeatable)"
+    )
     args = parser.parse_args(argv)
     committed = Path(args.reports)
     problems: list[str] = []
+    if args.family:
+        from mabsense.options import UsageError
+
+        with tempfile.TemporaryDirectory(prefix="mabsense-verify-") as tmp:
+            for source in args.family:
+                start = time.perf_counter()
+                try:
+                    name, text = _rerun_family(source, Path(tmp), args.workers)
+                except (UsageError, ValueError) as error:
+                    print(f"verify: error: {error}", file=sys.stderr)
+                    return 2
+                print(f"verify: reran family {source} in {time.perf_counter() - start:.0f} s")
+                problems += compare_reports((committed / name).read_text(), text, name)
+        return _verdict(problems)
     with tempfile.TemporaryDirectory(prefix="mabsense-verify-") as tmp:
         fresh = Path(tmp) / "reports"
         start = time.perf_counter()
@@ -151,6 +193,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             mabsense([*theory_run, "--out", str(out), "--no-store", "--quiet"])
             print(f"verify: reran {' '.join(theory_run)} in {time.perf_counter() - start:.0f} s")
             problems += compare_reports(theory, out.read_text(), "theory.md")
+    return _verdict(problems)
+
+
+def _verdict(problems: list[str]) -> int:
+    """Print the first difference (exit code 1) or that every cell matches (0)."""
     if problems:
         print(f"verify: {len(problems)} table cells differ; the first:\n  {problems[0]}")
         return 1
