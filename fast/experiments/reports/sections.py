@@ -361,7 +361,7 @@ def root_bounds(records: list[dict], planned: int | None = None) -> list[str]:
         cells = []
         for t in hs:
             sub = by.get((p, t), [])
-            gaps = [-r["bound_gap"] for r in sub]
+            gaps = [0.0 - r["bound_gap"] for r in sub]  # U - V*; 0.0 - 0.0 is +0.0
             text = f"{mean(gaps):.2e} / {min(gaps):.2e}" if gaps else "-"
             cells.append(mark(text, len(sub), planned) if sub else text)
         rows.append([p, *cells])
