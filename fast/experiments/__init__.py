@@ -17,6 +17,10 @@ configurations are the first; issue 19 adds others):
 * ``certify``: certification of stored runs: ``run`` (which decisions, their store, the
   certification), ``report`` (reports/certified.md), ``counterexamples`` (the search at
   the paper's size) and ``cli`` (``certify --results``);
+* ``families``: experiments on any problem family (issue 19): ``file`` (the TOML family
+  files, their checks and identities), ``cli`` (``reproduce``/``report`` with
+  ``--family``), ``report`` (a family's generic report) and ``export`` (``mabsense
+  export``: one instance as a problem file);
 * ``bench``: every benchmark (``mabsense bench``), by kind (``kinds``).
 
 Modules: ``cli`` (``mabsense reproduce``, ``report``, ``bench``) and ``verify`` (CI's

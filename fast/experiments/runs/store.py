@@ -560,7 +560,8 @@ class ResultStore:
             raise self._damaged(f"holds {where}, which is not a JSON object")
         for name, types in RECORD_FIELDS.items():
             value = record.get(name)
-            if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+            wrong = not isinstance(value, types) or (isinstance(value, bool) and bool not in types)
+            if name not in record or wrong:  # a null score is a value; a missing one is not
                 raise self._damaged(f"holds {where} without a valid {name!r}")
         if tuple(record[k] for k in ("config", "instance", "horizon", "planner")) != tuple(key):
             raise self._damaged(f"holds {where}, whose fields name another record")
