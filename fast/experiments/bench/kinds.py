@@ -168,6 +168,39 @@ def add_bench_options(p: argparse.ArgumentParser) -> None:
         "--fast", nargs="*", metavar="KIND", help=f"only these kinds ({', '.join(KINDS)})"
     )
     p.add_argument("--beliefs", type=positive_int, help="beliefs for the RTBSS comparisons")
+    p.add_argument(
+        "--report",
+        metavar="FILE",
+        help="write the fast kinds' tables as a Markdown page (module report; default "
+        "kinds: " + ", ".join(_report_kinds()) + "); docs/performance.md is its output",
+    )
+
+
+def _report_kinds() -> tuple[str, ...]:
+    from mabsense.fast.experiments.bench.report import REPORT_KINDS
+
+    return REPORT_KINDS
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    """``mabsense bench --report FILE [--fast KIND ...] [--beliefs N]``: module report."""
+    from mabsense.core import portable_command
+    from mabsense.fast.experiments.bench.report import write_report
+    from mabsense.options import writable_file
+
+    target = writable_file(args.report, "--report")
+    if args.exact:
+        raise UsageError("--report: the page holds the fast kinds; drop --exact")
+    kinds = tuple(args.fast) if args.fast else _report_kinds()
+    argv = ["bench", "--report", args.report]
+    if args.fast:
+        argv += ["--fast", *args.fast]
+    if args.beliefs is not None:
+        argv += ["--beliefs", str(args.beliefs)]
+    beliefs = args.beliefs if args.beliefs is not None else 100
+    write_report(target, kinds, command=portable_command("mabsense", argv), beliefs=beliefs)
+    print(f"wrote {args.report}")
+    return 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -188,6 +221,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                 f"about {format_bytes(need)}; the limit is {format_bytes(limit)} (the smaller "
                 "of 2 GiB and the available memory)"
             )
+    if getattr(args, "report", None):
+        return _cmd_report(args)
     if args.exact or not args.fast:
         from tabulate import tabulate
 
