@@ -1,12 +1,13 @@
-"""Certifying stored experiments (fast/experiments/certify.py): coverage, resumption,
+"""Certifying stored experiments (fast/experiments/certify/run.py): coverage, resumption,
 workers, the verdicts and the certified report."""
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from mabsense.cli import main
-from mabsense.fast.experiments.certify import (
+from mabsense.fast.experiments.certify.run import (
     FULL_UP_TO,
     CertificateStore,
     certify_results,
@@ -16,9 +17,9 @@ from mabsense.fast.experiments.certify import (
     tasks_of,
     verdicts,
 )
-from mabsense.fast.experiments.plan import Plan, describe, tasks
-from mabsense.fast.experiments.runner import run_tasks
-from mabsense.fast.experiments.store import ResultStore
+from mabsense.fast.experiments.runs.decisions import run_tasks
+from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
+from mabsense.fast.experiments.runs.store import ResultStore
 
 PLAN = Plan.make(case="2", beliefs=3, horizons=(1, 2, 3, 5), seed=7)
 
@@ -152,13 +153,11 @@ def test_an_interrupted_certification_resumes(results: Path, tmp_path: Path) -> 
     assert _timeless(_certificates(folder)) == _timeless(_certificates(results))
 
 
-def test_same_certificates_on_a_dask_cluster(results: Path, tmp_path: Path) -> None:
-    import distributed
-
+def test_same_certificates_on_a_dask_cluster(
+    results: Path, tmp_path: Path, dask_cluster: Callable
+) -> None:
     folder = _copy(results, tmp_path / "dask")
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
+    with dask_cluster() as cluster:
         certify_results(
             folder,
             sample=1,

@@ -68,6 +68,7 @@ import numpy as np
 from numba import njit, types
 from numba.experimental import structref
 
+from mabsense.core import check_horizon
 from mabsense.fast.model.belief import (
     LazyBelief,
     check_belief,
@@ -106,7 +107,6 @@ from mabsense.fast.search.tree import (
     record_graph,
 )
 from mabsense.fast.search.whittle import WhittleState, search_state
-from mabsense.reference.value_iteration import check_horizon
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
