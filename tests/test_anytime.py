@@ -204,7 +204,7 @@ def test_trace_plot(tmp_path: Path) -> None:
     [
         ({"bound": "pk"}, "bound"),
         ({"bound": "none"}, "bound"),
-        ({"bound": "occupancy"}, "bound"),  # valid, but its deep rows live in RTBSS's layers
+        ({"bound": "occupancy"}, "bound"),  # retired from fast/ (reference/occupancy.py stays)
         ({"policy": "random"}, "policy"),
         ({"gap": -1.0}, "gap"),
         ({"gap": float("nan")}, "gap"),

@@ -33,7 +33,6 @@ from mabsense.fast.search import bounds, index
 from mabsense.fast.search.bound_registry import BOUND_CODES, BOUNDS, VALID_BOUNDS, bound_named
 from mabsense.fast.search.cli import planner_flags
 from mabsense.fast.search.decision import Decision
-from mabsense.fast.search.occupancy import OccupancyState
 from mabsense.fast.search.registry import (
     Option,
     PlannerEntry,
@@ -311,12 +310,12 @@ def test_labels_read_back_as_the_same_settings(settings: object, label: str) -> 
 
 
 def test_labels_sort_in_the_reports_order() -> None:
-    names = ["pomcp-100", "rtbss-occupancy", "exhaustive", "pomcp-10", "rtbss-pu", "rtbss-pk"]
+    names = ["pomcp-100", "rtbss-whittle", "exhaustive", "pomcp-10", "rtbss-pu", "rtbss-pk"]
     assert sorted(names, key=label_order) == [
         "exhaustive",
         "rtbss-pu",
         "rtbss-pk",
-        "rtbss-occupancy",
+        "rtbss-whittle",
         "pomcp-10",
         "pomcp-100",
     ]
@@ -356,7 +355,6 @@ def test_a_search_gets_its_bound_state_as_one_bundle() -> None:
             sb = search_bounds(problem, belief, 3, b.name, lower)
             assert (sb.code, sb.lower) == (b.code, lower)
             assert isinstance(sb.whittle, WhittleState)
-            assert isinstance(sb.occupancy, OccupancyState)
 
 
 def test_simulate_applies_only_the_planner_flags_it_offers(

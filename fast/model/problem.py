@@ -71,7 +71,7 @@ class SearchModel(NamedTuple):
     n (A-hat, the universal relaxation's action set).  ``dist[x, c]`` is the graph
     distance min{n <= T : c in F^n({x})} (T + 1 beyond T; x < M), the one table of
     e_c = max(dist - 1, 0) in the Lagrangian bounds (fast/search/whittle.py,
-    fast/search/arms.py) and of the occupancy bound.  ``observations`` is |Z| (2, the
+    fast/search/arms.py).  ``observations`` is |Z| (2, the
     sensor of eq. 12; the arm trees of fast/search/arm.py have one child column per z).
     ``stationary``:
     every r_i is the identity, so a cell's reward does not depend on its age.

@@ -11,5 +11,5 @@
   tree recorder ``tree``.
 * Bounds: ``bound_registry`` (the table of bounds), ``search_bounds`` (a search's bound
   state as one bundle), ``bounds`` (the greedy values and ``node_bounds``), ``whittle``
-  and ``arms`` (the Lagrangian bound's arm trees), ``occupancy`` (the occupancy bound).
+  and ``arms`` (the Lagrangian bound's arm trees), ``arm`` (the one-cell arm model).
 """

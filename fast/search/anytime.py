@@ -2,10 +2,9 @@
 
 Assumptions: factored beliefs (fast/model/problem.py); U from a *valid* bound code of
 fast/search/bounds.py (``node_bounds``; the Lagrangian bounds of fast/search/whittle.py,
-default ``whittle-k``: a name of ``bound_registry.VALID_BOUNDS``, which leaves out the
-occupancy bound, whose deep rows live in RTBSS's layers); L from the exact expected value of a
-default policy (greedy pi_G, or the index policy of fast/search/index.py) below the
-frontier.  The search is
+default ``whittle-k``: a name of ``bound_registry.VALID_BOUNDS``); L from the exact
+expected value of a default policy (greedy pi_G, or the index policy of
+fast/search/index.py) below the frontier.  The search is
 AEMS2 (Ross, Pineau, Paquet and Chaib-draa 2008) on the finite-horizon tree of eq. (3).
 
 The tree.  A *belief node* n (depth d, cell x, h = T - d decisions left) is the root or

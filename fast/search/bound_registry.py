@@ -10,13 +10,11 @@ U(b, a) = R(b, a) + gamma sum_z p(z | b, a) U_{h-1}(tau(b, a, z)); RTBSS cuts on
 * ``valid``: U(b, a) >= Q*(b, a) always (then RTBSS is exact); the paper's greedy bounds
   ``pu`` and ``pk`` are not (fast/search/bounds.py docstring);
 * what it needs per search: ``whittle`` (the Lagrangian variant whose arm trees the search
-  builds, fast/search/whittle.py) and ``occupancy`` (the occupancy layers,
-  fast/search/occupancy.py); fast/search/search_bounds.py builds that state once per search
-  into the one bundle the kernels receive, and fast/search/limits.py sizes it;
-* ``finite`` (False for ``none``, U = +inf) and ``per_node`` (False for ``occupancy``,
-  whose U(b, a) at three or more decisions left lives in RTBSS's occupancy layers, not in
-  ``node_bounds``): a bound that is valid, finite and per node can close a gap, so the
-  anytime planner and the index policy take exactly those (:data:`VALID_BOUNDS`);
+  builds, fast/search/whittle.py); fast/search/search_bounds.py builds that state once per
+  search into the one bundle the kernels receive, and fast/search/limits.py sizes it;
+* ``finite`` (False for ``none``, U = +inf): a bound that is valid and finite can close a
+  gap, so the anytime planner and the index policy take exactly those
+  (:data:`VALID_BOUNDS`);
 * ``label`` (the reports' name), ``summary`` (one line for help texts), ``experiments``
   (``mabsense reproduce`` runs RTBSS with it: every bound but ``none``) and ``certified``
   (reference/certify encloses it at the root of every certified decision).
@@ -36,7 +34,6 @@ __all__ = [
     "BOUNDS",
     "BOUND_CODES",
     "BOUND_NONE",
-    "BOUND_OCCUPANCY",
     "BOUND_PK",
     "BOUND_PU",
     "BOUND_WHITTLE",
@@ -57,7 +54,6 @@ BOUND_PU = 1
 BOUND_PK = 2
 BOUND_WHITTLE = 3
 BOUND_WHITTLE_K = 4
-BOUND_OCCUPANCY = 5
 
 
 @dataclass(frozen=True)
@@ -70,16 +66,14 @@ class Bound:
     label: str
     summary: str
     whittle: str | None = None
-    occupancy: bool = False
     finite: bool = True
-    per_node: bool = True
     experiments: bool = True
     certified: bool = False
 
     @property
     def certifies(self) -> bool:
-        """Whether a gap L <= V* <= U can be certified with it: valid, finite, per node."""
-        return self.valid and self.finite and self.per_node
+        """Whether a gap L <= V* <= U can be certified with it: valid and finite."""
+        return self.valid and self.finite
 
     @property
     def needs(self) -> tuple[str, ...]:
@@ -87,8 +81,6 @@ class Bound:
         out = []
         if self.whittle is not None:
             out.append(f"the {self.whittle} Lagrangian arm trees (fast/search/whittle.py)")
-        if self.occupancy:
-            out.append("the occupancy layers (fast/search/occupancy.py)")
         return tuple(out)
 
 
@@ -137,21 +129,12 @@ BOUNDS: tuple[Bound, ...] = (
         whittle="k",
         certified=True,
     ),
-    Bound(
-        "occupancy",
-        BOUND_OCCUPANCY,
-        valid=True,
-        label="occupancy LP dual (valid)",
-        summary="the occupancy LP's dual (valid, the tightest, and slow; RTBSS only)",
-        occupancy=True,
-        per_node=False,
-    ),
 )
 #: Bound names and their kernel codes.
 BOUND_CODES = {b.name: b.code for b in BOUNDS}
 #: The Lagrangian variant (fast/search/whittle.py) of each Whittle code.
 WHITTLE_VARIANTS = {b.code: b.whittle for b in BOUNDS if b.whittle is not None}
-#: Bounds that certify a gap (valid, finite, per node): the anytime planner's and the index
+#: Bounds that certify a gap (valid and finite): the anytime planner's and the index
 #: policy's choices.
 VALID_BOUNDS = tuple(b.name for b in BOUNDS if b.certifies)
 #: The bound of RTBSS, the anytime planner and the index policy when none is given: the

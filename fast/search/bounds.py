@@ -41,12 +41,6 @@ the pruning against a plain-Python RTBSS):
 * ``whittle`` (3) and ``whittle-k`` (4): U_h(b) = the grid minimum of the Lagrangian
   bound of reference/whittle.py, plain and k-step (fast/search/whittle.py).  These two are
   valid upper bounds on V*, so RTBSS with them is exact (module ``rtbss``).
-* ``occupancy`` (5): the Lagrangian dual of the per-cell occupancy LP of issue 12
-  (fast/search/occupancy.py), valid: with three or more decisions left U(b, a) comes from
-  the search's occupancy layers (``occupancy_row``, filled by rtbss.py after
-  ``node_bounds``, which leaves +inf there); with two left, U_1 at the children is the
-  exact one-step value max_{c in A(a)} R(tau(b, a, z), c) (``_step_max``: V_1, also the
-  occupancy LP's value with one step), and with one left U = R.
 
 At h = 2 (the most numerous bounded nodes) ``node_bounds`` reads L and the
 one-step U_1 of P_k and of the k-step Lagrangian bound off the children's
@@ -101,7 +95,6 @@ from mabsense.fast.model.information import (
 )
 from mabsense.fast.search.bound_registry import (
     BOUND_NONE,
-    BOUND_OCCUPANCY,
     BOUND_PK,
     BOUND_PU,
     BOUND_WHITTLE,
@@ -116,7 +109,6 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BOUND_NONE",
-    "BOUND_OCCUPANCY",
     "BOUND_PK",
     "BOUND_PU",
     "BOUND_WHITTLE",
@@ -338,15 +330,6 @@ def _step_rewards(
                 if not r[2]:
                     value = fill_memo(b, c, d + 1)[1]
                 ws.step_r[j, 0, i], ws.step_r[j, 1, i] = value, value
-
-
-@njit(cache=True)
-def _step_max(ws: WhittleState, j: int, z: int, n: int) -> float:
-    """max_i step_r[j, z, i]: V_1 at tau(b, a_j, z) exactly (no tie rule: a bound)."""
-    best = ws.step_r[j, z, 0]
-    for i in range(1, n):
-        best = max(best, ws.step_r[j, z, i])
-    return best
 
 
 @njit(cache=True)
@@ -693,8 +676,7 @@ def node_bounds(sb: SearchBounds, b: LazyBelief, x: int, d: int, row: np.ndarray
     The switch over bound codes is the ``bounded`` block: BOUND_PU and BOUND_PK add
     relaxed greedy trees (``_bound_tree``), all trees are evaluated in one
     evaluate_trees call; the Whittle codes read ``sb.whittle`` (fast/search/whittle.py,
-    which the search keeps at b's cell versions); BOUND_OCCUPANCY leaves +inf at h >= 3 for
-    the search's occupancy layers (module docstring) and reads the exact V_1 at h = 2.
+    which the search keeps at b's cell versions).
 
     Shortcut at h = 2 (the most numerous nodes): L = R(b, a_G) + gamma sum_z p(z)
     max_{c in A(a_G)} R(tau(b, a_G, z), c), and U_1 at the children of P_k (the
@@ -711,8 +693,7 @@ def node_bounds(sb: SearchBounds, b: LazyBelief, x: int, d: int, row: np.ndarray
     h, n = b.horizon - d, b.n_actions[x]
     two = h == 2
     whittle = code in (BOUND_WHITTLE, BOUND_WHITTLE_K)
-    occupied = code == BOUND_OCCUPANCY
-    if two and (lower or code in (BOUND_PK, BOUND_WHITTLE_K, BOUND_OCCUPANCY)):
+    if two and (lower or code in (BOUND_PK, BOUND_WHITTLE_K)):
         _step_rewards(b, ws, x, d, row, whittle)
     k = 0
     greedy_three = lower and h == 3 and b.memo_depth == 0  # _greedy_three
@@ -721,12 +702,11 @@ def node_bounds(sb: SearchBounds, b: LazyBelief, x: int, d: int, row: np.ndarray
         b.tasks[0] = (MODE_GREEDY, -1, x, 0, d, h)
         k = 1
     bounded = code != BOUND_NONE and h > 1
-    stepped = two and code in (BOUND_PK, BOUND_WHITTLE_K, BOUND_OCCUPANCY)
+    stepped = two and code in (BOUND_PK, BOUND_WHITTLE_K)
     three = h == 3 and code == BOUND_PK and b.memo_depth == 0  # _two_step_relaxed
     four = h == 4 and code == BOUND_PK and b.memo_depth == 0  # _three_step_relaxed
     deep = h > 4 and code == BOUND_PK and b.memo_depth == 0  # _deep_relaxed
     relaxed = bounded and code < BOUND_WHITTLE and not (stepped or three or four or deep)
-    relaxed = relaxed and not occupied
     if relaxed:  # U_{h-1}(tau(b, a, z)) for every action a and observation z
         for j in range(n):
             a, s = b.actions[x, j], row[0, j]
@@ -765,13 +745,9 @@ def node_bounds(sb: SearchBounds, b: LazyBelief, x: int, d: int, row: np.ndarray
                         k += 1
                     elif code == BOUND_PK:
                         future += pz[z] * _first_max(ws, j, z, n_next)
-                    elif occupied:
-                        future += pz[z] * _step_max(ws, j, z, n_next)
                     else:
                         future += pz[z] * one_step_bound(ws, j, z, n_next)
             row[2, j] = row[1, j] + b.gamma * future
-        elif occupied:
-            row[2, j] = np.inf  # h >= 3: filled by fast/search/rtbss.py (occupancy_row)
     if greedy_tree:
         return b.task_out[0]
     if greedy_three:

@@ -7,8 +7,7 @@ loading them from the cache (only the chosen planner's kernels are loaded).
 
 For RTBSS, ``--json`` adds ``stats``: ``root_bound`` (max_a U(b, a) at the root),
 ``lower_bound``, ``upper_bounds`` {a: U(b, a)}, ``pruned_actions`` (root actions cut
-without expansion), ``pruned_nodes``, and with ``--bound occupancy`` ``occupancy``
-(``root_dual``, ``layers``, ``evaluations``; fast/search/rtbss.py ``search``).
+without expansion) and ``pruned_nodes`` (fast/search/rtbss.py ``search``).
 
 ``anytime`` (fast/search/anytime.py) stops at ``--gap EPS`` (nats, default 0),
 ``--relative-gap R`` (U - L <= R U), ``--time-limit S`` or ``--max-nodes N`` belief
@@ -297,16 +296,13 @@ def _write_files(args: argparse.Namespace, decision: object) -> None:
 
 def _rtbss_stats(stats: dict) -> dict:
     """RTBSS's root statistics as JSON (cell keys as strings, the order of A(x))."""
-    out = {
+    return {
         "root_bound": stats["root_bound"],
         "lower_bound": stats["lower_bound"],
         "upper_bounds": {str(a): u for a, u in stats["upper_bounds"].items()},
         "pruned_actions": list(stats["pruned_actions"]),
         "pruned_nodes": stats["pruned_nodes"],
     }
-    if "occupancy" in stats:
-        out["occupancy"] = dict(stats["occupancy"])
-    return out
 
 
 def register(sub: argparse._SubParsersAction) -> None:

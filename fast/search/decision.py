@@ -32,8 +32,8 @@ class Decision:
         seconds: wall time of the search.
         tree: the search tree (``plan(..., tree=True)``), else None.
         stats: planner-specific figures (RTBSS: ``upper_bounds``, ``root_bound``,
-            ``lower_bound``, ``pruned_actions``, ``pruned_nodes``, and with the occupancy
-            bound ``occupancy``, fast/search/rtbss.py ``search``; POMCP: ``simulations``,
+            ``lower_bound``, ``pruned_actions``, ``pruned_nodes``, fast/search/rtbss.py
+            ``search``; POMCP: ``simulations``,
             ``simulations_per_second``, ``visits``).
     """
 

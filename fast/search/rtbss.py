@@ -23,13 +23,7 @@ remaining decisions at b:
   own cell, whittle / whittle-k = the grid minimum of the Lagrangian bound, plain
   or k-step from the child's own cell, fast/search/whittle.py).  With a Whittle code the
   search moves each touched cell's arm-tree node along with its lazy belief
-  (``sense_cell``/``restore_cell`` next to ``touch``/``untouch``).  With ``occupancy``
-  U(b, a) at h >= 3 is read off the occupancy layers (fast/search/occupancy.py: the root's
-  layer is solved before the search; ``occupancy_down``/``occupancy_up`` next to
-  ``touch``/``untouch``), and a node with h >= RESOLVE_MIN_H whose next action still has
-  U(b, a) > L_T(b) after its first expansion gets its own layer, warm-started from the
-  layer above: U of its remaining actions becomes min(old, new) (both are valid) and
-  they are re-sorted before the cut is tested again (the ``resolve`` test of the loop).
+  (``sense_cell``/``restore_cell`` next to ``touch``/``untouch``).
   Actions are sorted by U decreasing, ties by index (a stable sort), and expanded while
   U(b, a_i) > L_T(b), strictly: the first failure prunes the rest, as U is sorted.
   At h = 1, U(b, a) = R(b, a) = Q_1(b, a) (no bound code changes the last step), so
@@ -47,9 +41,7 @@ value of a policy it can follow); with ``whittle``/``whittle-k`` (valid bounds) 
 value is V* and the action is exactly optimal, there and in
 tests/test_fast_whittle.py (``test_rtbss_whittle_is_optimal``,
 ``test_counterexamples``; ``test_search_bounds_equal_the_exact_ones`` checks every
-recorded U(b, a) against the exact bound); with ``occupancy`` (valid) likewise, in
-tests/test_fast_occupancy.py (``test_rtbss_occupancy_is_optimal``,
-``test_search_bounds_hold_at_every_node``: every recorded U(b, a) >= Q*(b, a)).
+recorded U(b, a) against the exact bound).
 tests/test_fast_6x6.py::test_rtbss_equals_a_plain_rtbss_on_the_grid replays this
 docstring in plain Python on the 6 x 6 grid: same value, action, expanded and pruned counts.
 
@@ -69,7 +61,6 @@ from mabsense.fast.model.belief import LazyBelief, likelihoods, posterior, touch
 from mabsense.fast.model.information import TIE_TOLERANCE, fill_memo, memo_lookup
 from mabsense.fast.search.bound_registry import (
     BOUND_NONE,
-    BOUND_OCCUPANCY,
     BOUND_WHITTLE,
     BOUND_WHITTLE_K,
     bound_by_code,
@@ -78,20 +69,6 @@ from mabsense.fast.search.bound_registry import (
 from mabsense.fast.search.bounds import greedy_index, node_bounds
 from mabsense.fast.search.decision import Decision
 from mabsense.fast.search.exhaustive import SearchResult, run_search, tree_decision
-from mabsense.fast.search.occupancy import (
-    FULL_BUDGET,
-    RESOLVE_BUDGET,
-    RESOLVE_MIN_H,
-    occupancy_down,
-    occupancy_pop,
-    occupancy_push,
-    occupancy_root,
-    occupancy_row,
-    occupancy_state,
-    occupancy_statistics,
-    occupancy_top,
-    occupancy_up,
-)
 from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
 from mabsense.fast.search.tree import (
     ACTION,
@@ -124,21 +101,6 @@ def _sort_by_bound(u: np.ndarray, order: np.ndarray, n: int) -> None:
             order[i] = order[i - 1]
             i -= 1
         order[i] = k
-
-
-@njit(cache=True, inline="always")
-def _resort(u: np.ndarray, order: np.ndarray, k: int, n: int) -> None:
-    """order[k:n] by decreasing u, ties by index (an insertion sort of that segment)."""
-    for a in range(k + 1, n):
-        v = order[a]
-        i = a
-        while i > k:
-            w = order[i - 1]
-            if not (u[w] < u[v] or (u[w] == u[v] and w > v)):
-                break
-            order[i] = w
-            i -= 1
-        order[i] = v
 
 
 @njit(cache=True, inline="always")
@@ -178,8 +140,7 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, sb: SearchBounds, me: int)
     tr.rows[d], L(b) in tr.rows[d, 4, 0] and the chosen index in tr.best[d].
     ``sb`` is the search's bound bundle (fast/search/search_bounds.py).  Fields are read
     where they are used (fast/model/belief.py, performance notes).  With a Whittle
-    bound, ``sb.whittle`` follows every touch (``sense_cell``); with the occupancy bound,
-    ``sb.occupancy`` does (``occupancy_down``).
+    bound, ``sb.whittle`` follows every touch (``sense_cell``).
     """
     code, lower = sb.code, sb.lower
     h, n = b.horizon - d, b.n_actions[x]
@@ -190,9 +151,6 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, sb: SearchBounds, me: int)
             s, r = fill_memo(b, a, d)
         tr.rows[d, S_ROW, j], tr.rows[d, R_ROW, j], tr.rows[d, Q_ROW, j] = s, r, np.nan
     value = node_bounds(sb, b, x, d, tr.rows[d])  # U(b, a) into U_ROW; L(b)
-    occupied = code == BOUND_OCCUPANCY
-    if occupied and h >= 3:
-        occupancy_row(sb.occupancy, x, d, tr.rows[d], n)
     _count_bad_bounds(tr, d, n, code, lower, value)
     arg = greedy_index(tr.rows[d, R_ROW], n) if lower else -1
     tr.rows[d, L_ROW, 0] = value
@@ -200,17 +158,9 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, sb: SearchBounds, me: int)
     if tr.on:
         tr.lower[me] = value if lower else np.nan
         tr.upper[me] = tr.rows[d, U_ROW, tr.order[d, 0]]
-    pushed = False
     whittle = code in (BOUND_WHITTLE, BOUND_WHITTLE_K)
     for k in range(n):
         j = tr.order[d, k]
-        resolve = occupied and k >= 1 and h >= RESOLVE_MIN_H and not pushed
-        if resolve and tr.rows[d, U_ROW, j] > value and occupancy_top(sb.occupancy) < d:
-            pushed = occupancy_push(sb.occupancy, b, x, d, RESOLVE_BUDGET)  # its own layer
-            if pushed:
-                occupancy_row(sb.occupancy, x, d, tr.rows[d], n)
-                _resort(tr.rows[d, U_ROW], tr.order[d], k, n)
-                j = tr.order[d, k]
         if not tr.rows[d, U_ROW, j] > value:  # U sorted: later actions have U <= L_T(b) too
             _prune(b, tr, x, d, k, me)
             break
@@ -228,11 +178,7 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, sb: SearchBounds, me: int)
                 if h > 1:
                     old = touch(b, a, posterior(b, s, z, eta), d + 1)
                     saved = sense_cell(sb.whittle, a, d, z) if whittle else 0
-                    if occupied:
-                        occupancy_down(sb.occupancy, x, j, a, z, d)
                     below = _expand(b, tr, a, d + 1, sb, child)
-                    if occupied:
-                        occupancy_up(sb.occupancy, d)
                     if whittle:
                         restore_cell(sb.whittle, a, saved)
                     untouch(b, a, old)
@@ -246,8 +192,6 @@ def _expand(b: LazyBelief, tr: Trace, x: int, d: int, sb: SearchBounds, me: int)
             tr.upper[node] = tr.rows[d, U_ROW, j]
         if q > value + TIE_TOLERANCE:
             value, arg = q, j
-    if pushed:
-        occupancy_pop(sb.occupancy)
     tr.best[d] = arg
     return value
 
@@ -267,20 +211,11 @@ def search(
     value L(b) (the value the search returns for it).  The stats hold
     ``upper_bounds`` {a: U(b, a)}, ``root_bound`` U(b) = max_a U(b, a),
     ``lower_bound`` L(b) (None without ``lower``), ``pruned_actions`` (root
-    actions not expanded) and ``pruned_nodes``; with the occupancy bound also
-    ``occupancy`` {``root_dual``: D at the root's layer (None below three decisions),
-    ``layers``: layers solved below the root, ``evaluations``: of D_tau, in all}.
+    actions not expanded) and ``pruned_nodes``.
     """
-    occupied = bound_by_code(code).occupancy
-    if occupied:  # the layers' arrays: allocated before the clock, once per problem, horizon
-        occupancy_state(problem, horizon)
-    bundle: list[SearchBounds] = []  # the search's, for the occupancy statistics
 
     def kernel(b: LazyBelief, t: Trace, me: int) -> float:
         sb = search_bounds(problem, belief, horizon, code, lower)  # timed with the search
-        bundle.append(sb)
-        if occupied:  # entered from Python: the recursive kernel keeps one signature
-            occupancy_root(sb.occupancy, b, belief.x, FULL_BUDGET)
         return _expand(b, t, belief.x, 0, sb, me)
 
     value, tr, rec, seconds = run_search(problem, belief, horizon, record, kernel)
@@ -305,13 +240,6 @@ def search(
         "pruned_actions": [a for a, q in searched.items() if np.isnan(q)],
         "pruned_nodes": int(counts[PRUNED_NODES]),
     }
-    if occupied:
-        root_dual, layers, evaluations = occupancy_statistics(bundle[-1].occupancy)
-        stats["occupancy"] = {
-            "root_dual": None if np.isnan(root_dual) else float(root_dual),
-            "layers": int(layers),
-            "evaluations": int(evaluations),
-        }
     result = SearchResult(
         action=chosen,
         value=float(value),

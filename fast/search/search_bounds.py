@@ -11,11 +11,7 @@ they use them:
   greedy value V^{pi_G}_h(b) (else -inf);
 * ``whittle``: the Lagrangian state (fast/search/whittle.py ``search_state``), its arm
   trees built for a bound with ``Bound.whittle`` (and only the two-step scratch
-  ``step_r`` otherwise, which ``node_bounds`` uses at h = 2 for every bound);
-* ``occupancy``: the occupancy layers (fast/search/occupancy.py ``occupancy_state``),
-  solved at the root by RTBSS for a bound with ``Bound.occupancy``; for any other bound a
-  one-cell state of the same type, shared and never read (no search allocates layers it
-  does not use).
+  ``step_r`` otherwise, which ``node_bounds`` uses at h = 2 for every bound).
 
 A new bound with per-search state adds a field here and its construction in
 :func:`search_bounds`; no kernel signature changes (docs/developer/extending.md).
@@ -35,18 +31,17 @@ from typing import TYPE_CHECKING
 from numba import njit, types
 from numba.experimental import structref
 
-from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search.bound_registry import bound_by_code, bound_named
-from mabsense.fast.search.occupancy import OccupancyState, occupancy_state
 from mabsense.fast.search.whittle import WhittleState, search_state
 
 if TYPE_CHECKING:
     from mabsense.fast.model.belief import Belief
+    from mabsense.fast.model.problem import FactoredProblem
 
 __all__ = ["SEARCH_BOUNDS_FIELDS", "SearchBounds", "search_bounds"]
 
 #: Fields of a SearchBounds, in constructor order (module docstring).
-SEARCH_BOUNDS_FIELDS = ("code", "lower", "whittle", "occupancy")
+SEARCH_BOUNDS_FIELDS = ("code", "lower", "whittle")
 
 
 @structref.register
@@ -76,11 +71,6 @@ class SearchBounds(structref.StructRefProxy):
         """The Lagrangian state (fast/search/whittle.py)."""
         return _whittle(self)
 
-    @property
-    def occupancy(self) -> OccupancyState:
-        """The occupancy layers (fast/search/occupancy.py)."""
-        return _occupancy(self)
-
 
 structref.define_proxy(SearchBounds, SearchBoundsType, list(SEARCH_BOUNDS_FIELDS))
 
@@ -101,38 +91,13 @@ def _whittle(sb: SearchBounds) -> WhittleState:
 
 
 @njit(cache=True)
-def _occupancy(sb: SearchBounds) -> OccupancyState:
-    return sb.occupancy
-
-
-@njit(cache=True)
-def _bundle(code: int, lower: bool, ws: WhittleState, os: OccupancyState) -> SearchBounds:
+def _bundle(code: int, lower: bool, ws: WhittleState) -> SearchBounds:
     """Built in a cached kernel, so no process compiles the constructor."""
-    return SearchBounds(code, lower, ws, os)
+    return SearchBounds(code, lower, ws)
 
 
 #: Bundles kept per problem (weakly) and (horizon, code, lower), like the states they hold.
 _BUNDLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-#: The shared one-cell occupancy state of the bounds that use none (built on first use).
-_NO_LAYERS: list[OccupancyState] = []
-
-
-def _no_layers() -> OccupancyState:
-    """An OccupancyState of a one-cell problem at one step: the bundle's field type for a
-    bound without occupancy layers, which no kernel reads."""
-    if not _NO_LAYERS:
-        one = FactoredProblem(
-            prior=[0.5],
-            sensed=[[0.1, 0.9]],
-            rest=[[0.1, 0.9]],
-            q_minus=0.05,
-            q_plus=0.05,
-            gamma=0.95,
-            actions=[[0]],
-            x0=0,
-        )
-        _NO_LAYERS.append(occupancy_state(one, 1))
-    return _NO_LAYERS[0]
 
 
 def search_bounds(
@@ -142,17 +107,15 @@ def search_bounds(
 
     ``bound`` is a bound name or kernel code (fast/search/bound_registry.py); its
     Lagrangian arm trees are rebuilt for this belief (``search_state``, the search's own
-    work), the occupancy layers, for a bound that has them, emptied (``occupancy_state``;
-    RTBSS solves the root's).  Both states are allocated once per problem and horizon and
-    reused in place, so the bundle that holds them is too (built once per problem,
-    horizon, bound and ``lower``).
+    work).  That state is allocated once per problem and horizon and reused in place, so
+    the bundle that holds it is too (built once per problem, horizon, bound and
+    ``lower``).
     """
     record = bound_by_code(bound) if isinstance(bound, int) else bound_named(bound)
     ws = search_state(problem, belief, horizon, record.whittle)
-    os = occupancy_state(problem, horizon) if record.occupancy else _no_layers()
     bundles = _BUNDLES.setdefault(problem, {})
     key = (horizon, record.code, bool(lower))
     sb = bundles.get(key)
     if sb is None:
-        sb = bundles[key] = _bundle(record.code, bool(lower), ws, os)
+        sb = bundles[key] = _bundle(record.code, bool(lower), ws)
     return sb

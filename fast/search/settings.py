@@ -94,10 +94,8 @@ class RTBSS:
             ``"pk"`` (V_k^{pi_G}, k = h - 1: the cells within distance h of x; the
             paper's greedy bounds, not valid in general), ``"whittle"`` or
             ``"whittle-k"`` (the Lagrangian bound of reference/whittle.py, plain or
-            k-step: valid, so RTBSS returns V* and an optimal action; fast/search/whittle.py),
-            ``"occupancy"`` (the dual of the per-cell occupancy LP of issue 12: valid and
-            the tightest, but its solve costs more than exhaustive search at T = 6 on
-            the 6 x 6 grid; fast/search/occupancy.py).  The names and what each needs:
+            k-step: valid, so RTBSS returns V* and an optimal action; fast/search/whittle.py).
+            The names and what each needs:
             fast/search/bound_registry.py.
         lower: the lower bound L, default ``"greedy"`` (V^{pi_G}, with the greedy
             action as the incumbent) or ``"none"`` (-inf).
@@ -108,7 +106,7 @@ class RTBSS:
         flag="--bound",
         choices=[b.name for b in BOUNDS],
         help=f"upper bound U (default {DEFAULT_BOUND}, valid; pu/pk: the paper's greedy "
-        "bounds, not valid; occupancy: valid, the tightest and slow)",
+        "bounds, not valid)",
     )
     lower: str = "greedy"
 
