@@ -20,6 +20,14 @@ tests/test_fast_belief.py check the table against step-by-step prediction.  A
 search keeps one :class:`LazyBelief` (a numba structref: the model arrays and
 this state, passed to recursive kernels at the cost of one reference count) and
 :func:`touch`/:func:`untouch` one cell on the way down and up.
+
+Start-up.  numba jits a structref proxy's Python constructor (``StructRefProxy.__new__``)
+without caching, in every process, for every structref type it builds: seconds per
+process.  So every structref the package builds from Python is built by an
+``@njit(cache=True)`` factory instead (the LazyBelief by ``root_belief``, the search
+states by the ``_make_*`` factories beside their proxies in fast/search), which load from
+the cache: a process whose kernels are cached compiles nothing
+(tests/test_fast_startup.py).
 """
 
 from __future__ import annotations

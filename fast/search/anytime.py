@@ -198,28 +198,37 @@ class AnytimeTree(structref.StructRefProxy):
 structref.define_proxy(AnytimeTree, AnytimeTreeType, list(TREE_FIELDS))
 
 
+@njit(cache=True)
+def _make_tree(fields: tuple) -> AnytimeTree:
+    """A AnytimeTree of ``fields`` (in TREE_FIELDS order), built in a cached kernel so that no process
+    compiles the proxy's constructor (fast/model/belief.py, start-up)."""
+    return AnytimeTree(*fields)
+
+
 def _new_tree(capacity: int, width: int, horizon: int, meta: np.ndarray) -> AnytimeTree:
     node = lambda dtype=np.float64: np.zeros(capacity, dtype=dtype)  # noqa: E731
-    return AnytimeTree(
-        node(np.int64),
-        node(np.int64),
-        node(np.int64),
-        node(),
-        node(np.int64),
-        node(np.int64),
-        node(),
-        node(),
-        node(),
-        node(),
-        node(),
-        np.zeros((capacity, width)),
-        np.zeros((capacity, width)),
-        np.zeros((capacity, width)),
-        np.zeros((capacity, width)),
-        np.zeros((capacity, width, 2), dtype=np.int64),
-        np.zeros((5, width)),
-        np.zeros(horizon + 1, dtype=np.int64),
-        meta,
+    return _make_tree(
+        (
+            node(np.int64),
+            node(np.int64),
+            node(np.int64),
+            node(),
+            node(np.int64),
+            node(np.int64),
+            node(),
+            node(),
+            node(),
+            node(),
+            node(),
+            np.zeros((capacity, width)),
+            np.zeros((capacity, width)),
+            np.zeros((capacity, width)),
+            np.zeros((capacity, width)),
+            np.zeros((capacity, width, 2), dtype=np.int64),
+            np.zeros((5, width)),
+            np.zeros(horizon + 1, dtype=np.int64),
+            meta,
+        )
     )
 
 
@@ -256,7 +265,7 @@ def _grow(tr: AnytimeTree, capacity: int) -> AnytimeTree:
         grown = np.zeros((capacity, *arrays[i].shape[1:]), dtype=arrays[i].dtype)
         grown[:used] = arrays[i][:used]
         arrays[i] = grown
-    return AnytimeTree(*arrays)
+    return _make_tree(tuple(arrays))
 
 
 @njit(cache=True)

@@ -152,6 +152,13 @@ class ArmState(structref.StructRefProxy):
 structref.define_proxy(ArmState, ArmStateType, list(ARMS_FIELDS))
 
 
+@njit(cache=True)
+def _make_state(fields: tuple) -> ArmState:
+    """A ArmState of ``fields`` (in ARMS_FIELDS order), built in a cached kernel so that no process
+    compiles the proxy's constructor (fast/model/belief.py, start-up)."""
+    return ArmState(*fields)
+
+
 def arm_tree_nodes(dist_from_x0: np.ndarray, horizon: int, stationary: bool) -> int:
     """Nodes of the compact trees of the cells at these distances from x0 (module docstring)."""
     total = 0
@@ -190,7 +197,7 @@ def _new_state(
         touched=np.zeros((horizon + 2, 4), dtype=np.int64),
         meta=np.zeros(2, dtype=np.int64),
     )
-    return ArmState(*(fields[name] for name in ARMS_FIELDS))
+    return _make_state(tuple(fields[name] for name in ARMS_FIELDS))
 
 
 @njit(cache=True)

@@ -174,6 +174,13 @@ class IndexState(structref.StructRefProxy):
 structref.define_proxy(IndexState, IndexStateType, list(INDEX_FIELDS))
 
 
+@njit(cache=True)
+def _make_state(fields: tuple) -> IndexState:
+    """A IndexState of ``fields`` (in INDEX_FIELDS order), built in a cached kernel so that no process
+    compiles the proxy's constructor (fast/model/belief.py, start-up)."""
+    return IndexState(*fields)
+
+
 def _arm_capacity(steps: int, stationary: bool) -> int:
     """Nodes of a single-cell tree over ``steps`` steps (a rest child only if not Case 1)."""
     return (1 << steps) - 1 if stationary else (3**steps - 1) // 2
@@ -192,7 +199,7 @@ def new_index_state(model: SearchModel, lookahead: int) -> IndexState:
         stamp=np.zeros((m, horizon), dtype=np.int64),
         counts=np.zeros(1, dtype=np.int64),
     )
-    return IndexState(*(fields[name] for name in INDEX_FIELDS))
+    return _make_state(tuple(fields[name] for name in INDEX_FIELDS))
 
 
 @njit(cache=True)

@@ -213,6 +213,13 @@ class WhittleState(structref.StructRefProxy):
 structref.define_proxy(WhittleState, WhittleStateType, list(WHITTLE_FIELDS))
 
 
+@njit(cache=True)
+def _make_state(fields: tuple) -> WhittleState:
+    """A WhittleState of ``fields`` (in WHITTLE_FIELDS order), built in a cached kernel so that no process
+    compiles the proxy's constructor (fast/model/belief.py, start-up)."""
+    return WhittleState(*fields)
+
+
 # -- arm trees (fast/search/arm.py) --------------------------------------------
 
 
@@ -596,7 +603,7 @@ def _new_state(problem: FactoredProblem, horizon: int, variant: str | None) -> W
         step_r=np.zeros((width, n_obs, width)),
         meta=np.zeros(3, dtype=np.int64),
     )
-    return WhittleState(*(fields[name] for name in WHITTLE_FIELDS))
+    return _make_state(tuple(fields[name] for name in WHITTLE_FIELDS))
 
 
 #: States kept per problem (weakly) and (horizon, k variant): the caches are
