@@ -200,7 +200,7 @@ structref.define_proxy(AnytimeTree, AnytimeTreeType, list(TREE_FIELDS))
 
 @njit(cache=True)
 def _make_tree(fields: tuple) -> AnytimeTree:
-    """A AnytimeTree of ``fields`` (in TREE_FIELDS order), built in a cached kernel so that no process
+    """The AnytimeTree of ``fields`` (TREE_FIELDS order), built in a cached kernel: no process
     compiles the proxy's constructor (fast/model/belief.py, start-up)."""
     return AnytimeTree(*fields)
 

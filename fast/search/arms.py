@@ -154,7 +154,7 @@ structref.define_proxy(ArmState, ArmStateType, list(ARMS_FIELDS))
 
 @njit(cache=True)
 def _make_state(fields: tuple) -> ArmState:
-    """A ArmState of ``fields`` (in ARMS_FIELDS order), built in a cached kernel so that no process
+    """The ArmState of ``fields`` (ARMS_FIELDS order), built in a cached kernel: no process
     compiles the proxy's constructor (fast/model/belief.py, start-up)."""
     return ArmState(*fields)
 

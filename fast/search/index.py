@@ -176,7 +176,7 @@ structref.define_proxy(IndexState, IndexStateType, list(INDEX_FIELDS))
 
 @njit(cache=True)
 def _make_state(fields: tuple) -> IndexState:
-    """A IndexState of ``fields`` (in INDEX_FIELDS order), built in a cached kernel so that no process
+    """The IndexState of ``fields`` (INDEX_FIELDS order), built in a cached kernel: no process
     compiles the proxy's constructor (fast/model/belief.py, start-up)."""
     return IndexState(*fields)
 

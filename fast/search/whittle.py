@@ -215,7 +215,7 @@ structref.define_proxy(WhittleState, WhittleStateType, list(WHITTLE_FIELDS))
 
 @njit(cache=True)
 def _make_state(fields: tuple) -> WhittleState:
-    """A WhittleState of ``fields`` (in WHITTLE_FIELDS order), built in a cached kernel so that no process
+    """The WhittleState of ``fields`` (WHITTLE_FIELDS order), built in a cached kernel: no process
     compiles the proxy's constructor (fast/model/belief.py, start-up)."""
     return WhittleState(*fields)
 
