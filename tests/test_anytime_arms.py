@@ -98,7 +98,8 @@ def test_large_grids(case: str) -> None:
     assert arms.arm_tree_nodes(dist, horizon, problem.stationary) < 400_000
     d = plan(Anytime(max_nodes=200), problem, b, horizon)
     assert d.stats["bound_trees"] == "compact (arms.py)"
-    assert greedy_value(problem, b, horizon) <= d.stats["lower"] <= d.stats["upper"]
+    # L is widened below the float policy value by the rounding allowance (certificate.py)
+    assert greedy_value(problem, b, horizon) - TOL <= d.stats["lower"] <= d.stats["upper"]
     assert d.stats["upper"] <= root_upper_bound(problem, b, horizon)[0] + TOL
 
 

@@ -56,7 +56,11 @@ of expansions); with it, where it stops depends on the machine.
 
 The answer is the root action of largest lower bound: L(root, a) over the expanded root
 actions and L_pi(root) for the policy's own action (ties, within TIE_TOLERANCE, to the
-lowest index); ``value`` = ``lower`` = L(root), ``upper`` = U(root), ``gap`` = U - L.
+lowest index); ``value`` = ``lower`` = L(root) - e, ``upper`` = U(root) + e, ``gap`` =
+``upper`` - ``lower``, where e = ROUNDING (T + 1) (|U_0| + 1) bounds the float rounding of
+L and U (fast/search/certificate.py: so L <= U and the claim L <= V* <= U hold as
+printed, degenerate problems included), and the gap rule 1 reads this widened bracket
+(U - L <= max(gap, relative_gap (U + e)) - 2 e, or U - L <= 0 when that is negative).
 
 Why it is valid (tests/test_anytime.py).  (i) Every L(n) is the exact expected value of
 a policy that follows the tree's best-L action at expanded nodes and pi below them, so
@@ -113,6 +117,7 @@ from mabsense.fast.search.arms import (
 )
 from mabsense.fast.search.bound_registry import BOUND_NONE, bound_named, valid_bound_code
 from mabsense.fast.search.bounds import greedy_index, node_bounds
+from mabsense.fast.search.certificate import rounding_slack
 from mabsense.fast.search.decision import Decision
 from mabsense.fast.search.index import IndexState, index_choice, new_index_state, policy_value
 from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
@@ -508,13 +513,15 @@ def _run(
     gap: float,
     relative: float,
     capacity: int,
+    slack: float,
 ) -> tuple[int, float, float, int, int]:
     """At most ``budget`` expansions; returns (why it stopped (0: budget spent), L(root),
-    U(root), belief nodes, expansions)."""
+    U(root), belief nodes, expansions).  The gap rule reads the bracket widened by
+    ``slack`` (fast/search/certificate.py)."""
     reason = _RUNNING
     for _ in range(budget):
-        width = tr.upper[0] - tr.lower[0]
-        if width <= gap or width <= relative * tr.upper[0]:
+        target = max(gap, relative * (tr.upper[0] + slack)) - 2.0 * slack
+        if tr.upper[0] - tr.lower[0] <= max(target, 0.0):
             reason = _GAP
             break
         if tr.err[0] <= 0.0:
@@ -662,11 +669,12 @@ def search(
     tr, capacity = _tree_for(problem, horizon, max_nodes, meta)
     _start(tr, b, sb, arms, ix, off, belief.x)
     trace = [(time.perf_counter() - start, *_status(tr))]
+    slack = rounding_slack(horizon, trace[0][2])
     budget, reason = (8 if time_limit is not None else 256), _RUNNING
     while True:
         before = time.perf_counter()
         done_before = trace[-1][4]
-        reason, *status = _run(tr, b, sb, arms, ix, off, budget, gap, relative_gap, capacity)
+        reason, *status = _run(tr, b, sb, arms, ix, off, budget, gap, relative_gap, capacity, slack)
         now = time.perf_counter()
         trace.append((now - start, *status))
         if reason == _FULL and capacity < max_nodes:
@@ -685,7 +693,7 @@ def search(
             budget = max(budget, 4 * (trace[-1][4] - done_before))
     policy_j = int(_policy_choice(tr, b, sb, arms, ix))
     seconds = time.perf_counter() - start
-    d = _decision(tr, problem, belief, policy_j, seconds, reason, trace, tree)
+    d = _decision(tr, problem, belief, policy_j, seconds, reason, trace, tree, slack)
     d.stats["bound_trees"] = "compact (arms.py)" if compact else "whittle.py"
     if not bounded:
         d.stats["bound_trees"] = "none (solved at the root)"
@@ -701,20 +709,25 @@ def _decision(
     reason: int,
     trace: list[tuple],
     tree: bool,
+    slack: float,
 ) -> Decision:
-    """The answer (module docstring): the root action of largest L(root, a)."""
+    """The answer (module docstring): the root action of largest L(root, a); every
+    reported L (the root's, the actions', the policy's, the trace's) less ``slack`` and
+    every U plus it (fast/search/certificate.py)."""
     f = dict(zip(TREE_FIELDS, _fields(tr), strict=True))
     actions = problem.action_set(belief.x)
     # L(root, a): expanded or solved root actions; the policy's action at L_pi otherwise
-    known = {j: float(q) for j, q in enumerate(f["lq"][0, : len(actions)]) if math.isfinite(q)}
-    policy_value = float(f["policy"][0])
+    known = {
+        j: float(q) - slack for j, q in enumerate(f["lq"][0, : len(actions)]) if math.isfinite(q)
+    }
+    policy_value = float(f["policy"][0]) - slack
     candidates = dict(known)
     candidates.setdefault(policy_j, policy_value)
     best_j, best = -1, -math.inf
     for j in range(len(actions)):
         if candidates.get(j, -math.inf) > best + TIE_TOLERANCE:
             best_j, best = j, candidates[j]
-    lower, upper = float(f["lower"][0]), float(f["upper"][0])
+    lower, upper = float(f["lower"][0]) - slack, float(f["upper"][0]) + slack
     q_values = {actions[j]: q for j, q in candidates.items()}
     return Decision(
         action=actions[best_j],
@@ -723,7 +736,7 @@ def _decision(
         belief_nodes=int(f["meta"][M_NODES]),
         action_nodes=int(f["meta"][M_EXPANDED]),
         seconds=seconds,
-        tree=_graph(f, problem) if tree else None,
+        tree=_graph(f, problem, slack) if tree else None,
         stats={
             "lower": lower,
             "upper": upper,
@@ -731,17 +744,21 @@ def _decision(
             "stopped": STOP_REASONS[reason],
             "policy_action": actions[policy_j],
             "policy_value": policy_value,
-            "upper_bounds": {a: float(f["uq"][0, j]) for j, a in enumerate(actions)},
+            "upper_bounds": {a: float(f["uq"][0, j]) + slack for j, a in enumerate(actions)},
             "solved_action_nodes": int(f["meta"][M_SOLVED]),
             "root_bound": upper,
-            "trace": [(float(t), float(lo), float(up), int(n)) for t, lo, up, n, _ in trace],
+            "trace": [
+                (float(t), float(lo) - slack, float(up) + slack, int(n))
+                for t, lo, up, n, _ in trace
+            ],
         },
     )
 
 
-def _graph(f: dict[str, np.ndarray], problem: FactoredProblem) -> nx.DiGraph:
+def _graph(f: dict[str, np.ndarray], problem: FactoredProblem, slack: float) -> nx.DiGraph:
     """The tree as a DiGraph (fast/search/tree.py attributes): belief nodes keep their ids
-    (0 the root) with ``lower``, ``upper``, ``value`` = L and ``error`` e(n); every action of
+    (0 the root) with ``lower``, ``upper``, ``value`` = L (the bracket widened by
+    ``slack``, as the answer's) and ``error`` e(n); every action of
     an evaluated node is an action node with ``upper`` U(n, a), ``reward`` R(n, a),
     ``expanded``, and ``lower`` = ``value`` = L(n, a) when expanded."""
     nodes = int(f["meta"][M_NODES])
@@ -752,9 +769,9 @@ def _graph(f: dict[str, np.ndarray], problem: FactoredProblem) -> nx.DiGraph:
             "kind": "belief",
             "depth": int(f["depth"][n]),
             "x": int(f["cell"][n]),
-            "lower": float(f["lower"][n]),
-            "upper": float(f["upper"][n]),
-            "value": float(f["lower"][n]),
+            "lower": float(f["lower"][n]) - slack,
+            "upper": float(f["upper"][n]) + slack,
+            "value": float(f["lower"][n]) - slack,
             "error": float(f["err"][n]),
         }
         if n > 0:

@@ -32,8 +32,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import fields
+from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -266,7 +268,8 @@ def _write(
     if "gap" in out:
         stopped = f", stopped by {out['stopped']}" if "stopped" in out else ""
         print(
-            f"certified: L = {out['lower']:.10f} <= V* <= U = {out['upper']:.10f}, "
+            f"certified: L = {_rounded(out['lower'], ROUND_FLOOR)} <= V* <= "
+            f"U = {_rounded(out['upper'], ROUND_CEILING)}, "
             f"gap {out['gap']:.3g} nats{stopped}"
         )
     if "stats" in out:
@@ -292,6 +295,14 @@ def _write_files(args: argparse.Namespace, decision: object) -> None:
         plot_trace(
             decision.stats["trace"], args.trace, f"{Path(args.problem).name}, T={args.horizon}"
         )
+
+
+def _rounded(value: float, rounding: str) -> str:
+    """``value`` to 10 decimals, rounded down (L) or up (U), so the printed bracket holds
+    whenever the computed one does (fast/search/certificate.py)."""
+    if not math.isfinite(value):
+        return str(value)
+    return format(Decimal(value).quantize(Decimal("1e-10"), rounding=rounding), "f")
 
 
 def _rtbss_stats(stats: dict) -> dict:

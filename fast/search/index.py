@@ -48,7 +48,9 @@ decisions, every p(z | b, a) > 0 branch) and a valid upper bound U >= V*_T(b) (t
 bound code of fast/search/bounds.py at the root, default ``whittle-k``:
 U = max_a R(b, a) + gamma sum_z p(z | b, a) U_{T-1}(tau(b, a, z))), so
 V* - V^{pi_I} <= U - V^{pi_I} = ``gap`` (tests/test_index.py::
-test_certificate_brackets_the_exact_optimum).
+test_certificate_brackets_the_exact_optimum).  Both are floats, so the reported
+``value`` = ``lower`` and ``upper`` are V^{pi_I} - e and U + e with e the rounding
+allowance of fast/search/certificate.py (L <= U as printed, degenerate problems included).
 
 Our reading.  The brief's "each reachable cell's Whittle index" is read as the index of
 every cell the agent can sense now, A(x): the movement constraint is what makes the
@@ -93,6 +95,7 @@ from mabsense.fast.search.arms import (
 )
 from mabsense.fast.search.bound_registry import VALID_BOUNDS, valid_bound_code
 from mabsense.fast.search.bounds import node_bounds
+from mabsense.fast.search.certificate import rounding_slack
 from mabsense.fast.search.decision import Decision
 from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
 from mabsense.fast.search.tree import (
@@ -434,6 +437,8 @@ def search(
     policy_seconds = time.perf_counter() - start
     computed = int(_indices_computed(ix))  # before a recording rerun reuses the state
     upper, action_bounds = root_upper_bound(problem, belief, horizon, bound, trees)
+    slack = rounding_slack(horizon, upper)  # fast/search/certificate.py
+    value, upper = value - slack, upper + slack
     seconds = time.perf_counter() - start
     graph = None
     if tree:

@@ -19,6 +19,13 @@ fast/model/information.py, fast/search/*.py):
   also the arm trees, M (3^T - 1) / 2 + 1 nodes of 112 bytes (at most
   MAX_TREE_NODES, fast/search/whittle.py) and the caches, 2048 (M T + (M + 1)(T + 1)
   + T (T + 1));
+* the anytime planner and the index policy: the Lagrangian bound's arm trees as RTBSS,
+  or, where ``whittle-k`` comes from the compact trees of fast/search/arms.py
+  (``uses_compact_trees``), those: for the worst cell x of the agent, the sum over the
+  cells c within T moves of the nodes of a tree of T - max(dist(x, c) - 1, 0) steps
+  (2^s - 1 in Case 1, (3^s - 1) / 2 otherwise; ``arm_tree_nodes``) at
+  8 (4 + 2 |Z|) bytes each, the backward pass's scratch of T steps (2^T (T + 1) x 16
+  bytes in Case 1, (3^T - 1) / 2 x 16 otherwise) and the caches, 2^CACHE_BITS x 48;
 * POMCP: the tree of n + 1 belief nodes, (n + 1)(48 + 48 D) + 64, and one batch of
   uniforms, min(n, BATCH) x 2T x 8;
 * ``--tree``: the recorded nodes at TREE_NODE_BYTES each, the networkx graph and its
@@ -48,7 +55,11 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from mabsense.core import LimitError, format_bytes, format_count, memory_limit
+from mabsense.fast.search.arms import CACHE_BITS as ARMS_CACHE_BITS
+from mabsense.fast.search.arms import uses_compact_trees
 from mabsense.fast.search.bound_registry import bound_named
 from mabsense.fast.search.registry import SearchSize, entry_for
 from mabsense.fast.search.whittle import MAX_TREE_NODES
@@ -88,6 +99,7 @@ PART_FIELDS = {
     "belief": "horizon",
     "Whittle state": "grid",
     "Whittle arm trees": "horizon",
+    "compact arm trees": "horizon",
     "POMCP tree": "sims",
     "random numbers": "horizon",
     "--tree": "tree",
@@ -114,6 +126,65 @@ class SearchMemory:
 def _whittle_nodes_log10(m: int, horizon: int) -> float:
     """log10 of M (3^T - 1) / 2 + 1 without forming 3^T."""
     return math.log10(m / 2) + horizon * math.log10(3)
+
+
+def _whittle_tree_parts(problem: FactoredProblem, horizon: int, max_nodes: int | None) -> int:
+    """Bytes of fast/search/whittle.py's arm trees and caches, refused above
+    MAX_TREE_NODES (``max_nodes`` None: the estimate alone)."""
+    m, n = problem.cells, horizon + 1
+    log_nodes = _whittle_nodes_log10(m, horizon)
+    if max_nodes is not None and log_nodes > math.log10(MAX_TREE_NODES):
+        raise LimitError(
+            "horizon",
+            f"the Lagrangian bound's arm trees of {m} cells at T={horizon} "
+            f"have about 10^{log_nodes:.3g} nodes (at most {MAX_TREE_NODES}, growing as "
+            "3^T per cell); use --bound pu, pk or none",
+        )
+    if log_nodes > 15:
+        return 10**18  # far above any machine; refused
+    trees = m * (3**horizon - 1) // 2 + 1
+    caches = 32 * WHITTLE_CACHE_SLOTS * (m * horizon + (m + 1) * n + horizon * n)
+    return WHITTLE_NODE_BYTES * trees + caches
+
+
+#: Above this horizon the compact trees' estimate is not formed (far above any machine).
+COMPACT_HORIZON = 60
+
+
+def _compact_tree_bytes(problem: FactoredProblem, horizon: int) -> int:
+    """Bytes of the compact arm trees of fast/search/arms.py at the agent's worst cell
+    (module docstring), from the graph distances of A(x) (no search model is built)."""
+    if horizon > COMPACT_HORIZON:
+        return 10**18  # far above any machine; refused
+    m, obs = problem.cells, 2
+    stationary = bool(problem.stationary)
+    steps = np.arange(horizon + 1, dtype=object)
+    per_tree = (2**steps - 1) if stationary else (3**steps - 1) // 2
+    adjacency = np.zeros((m, m), dtype=bool)
+    for x in range(m):
+        adjacency[x, list(problem.action_set(x))] = True
+    reach = np.eye(m, dtype=bool)  # within n moves, n = 0..T
+    dist = np.full((m, m), horizon + 1, dtype=np.int64)
+    dist[reach] = 0
+    for n in range(1, horizon + 1):
+        reach = reach | (reach.astype(np.int64) @ adjacency.astype(np.int64) > 0)
+        dist[reach & (dist > horizon)] = n
+    left = np.where(dist <= horizon, horizon - np.maximum(dist - 1, 0), 0)
+    nodes = max(int(per_tree[left[x]].sum()) for x in range(m))
+    scratch = (2**horizon * (horizon + 1)) if stationary else (3**horizon - 1) // 2
+    return 8 * (4 + 2 * obs) * nodes + 16 * scratch + 48 * 2**ARMS_CACHE_BITS
+
+
+def _bound_parts(
+    problem: FactoredProblem, horizon: int, bound: str, trees: str, max_nodes: int | None
+) -> dict[str, int]:
+    """The arm trees the anytime planner or the index policy builds for ``bound``."""
+    record = bound_named(bound)
+    if record.whittle is None:
+        return {}
+    if uses_compact_trees(problem, horizon, record.code, trees):
+        return {"compact arm trees": _compact_tree_bytes(problem, horizon)}
+    return {"Whittle arm trees": _whittle_tree_parts(problem, horizon, max_nodes)}
 
 
 def _model_parts(problem: FactoredProblem, horizon: int) -> dict[str, int]:
@@ -183,24 +254,10 @@ def rtbss_size(
     per-search state (fast/search/bound_registry.py: the arm trees of a Lagrangian
     bound, at most MAX_TREE_NODES); its ``--tree`` export is sized by a first search."""
     nodes = _full_tree(problem, horizon, max_nodes, "RTBSS", " in the worst case")
-    m, n = problem.cells, horizon + 1
     parts = _model_parts(problem, horizon)
-    parts["Whittle state"] = 64 * m * n
+    parts["Whittle state"] = 64 * problem.cells * (horizon + 1)
     if bound_named(settings.bound).whittle is not None:
-        log_nodes = _whittle_nodes_log10(m, horizon)
-        if max_nodes is not None and log_nodes > math.log10(MAX_TREE_NODES):
-            raise LimitError(
-                "horizon",
-                f"the Lagrangian bound's arm trees of {m} cells at T={horizon} "
-                f"have about 10^{log_nodes:.3g} nodes (at most {MAX_TREE_NODES}, growing as "
-                "3^T per cell); use --bound pu, pk or none",
-            )
-        if log_nodes > 15:
-            parts["Whittle arm trees"] = 10**18  # far above any machine; refused
-        else:
-            trees = m * (3**horizon - 1) // 2 + 1
-            caches = 32 * WHITTLE_CACHE_SLOTS * (m * horizon + (m + 1) * n + horizon * n)
-            parts["Whittle arm trees"] = WHITTLE_NODE_BYTES * trees + caches
+        parts["Whittle arm trees"] = _whittle_tree_parts(problem, horizon, max_nodes)
     return SearchSize(nodes, parts, tree_sized=not tree)
 
 
@@ -256,8 +313,9 @@ def anytime_size(
     tree: bool,
     tree_nodes: int = 0,
 ) -> SearchSize:
-    """The anytime planner: its policy evaluation, and its tree of at most
-    ``settings.max_nodes`` and at most the full tree's belief nodes."""
+    """The anytime planner: its policy evaluation, its tree of at most
+    ``settings.max_nodes`` and at most the full tree's belief nodes, and its bound's arm
+    trees (whittle.py's or the compact ones, module docstring)."""
     nodes = None
     if max_nodes is not None:
         _check_policy_tree("anytime", horizon)
@@ -269,6 +327,10 @@ def anytime_size(
     # AnytimeTree (fast/search/anytime.py): 11 scalars and 6 values per action per
     # node, for tree_nodes <= settings.max_nodes nodes; doubling keeps the old copy.
     parts["anytime tree"] = 2 * size * (88 + 48 * width)
+    from mabsense.fast.search.anytime import EXACT_H
+
+    if horizon > EXACT_H:  # at h <= EXACT_H the root is solved without a bound
+        parts.update(_bound_parts(problem, horizon, settings.bound, settings.trees, max_nodes))
     if tree:
         parts["--tree"] = size * (width + 1) * TREE_NODE_BYTES
     return SearchSize(nodes, parts)
@@ -283,10 +345,12 @@ def index_size(
     tree: bool,
     tree_nodes: int = 0,
 ) -> SearchSize:
-    """The index policy: its policy evaluation and the model."""
+    """The index policy: its policy evaluation, the model and its bound's arm trees."""
     if max_nodes is not None:
         _check_policy_tree("index", horizon)
-    return SearchSize(None, _model_parts(problem, horizon))
+    parts = _model_parts(problem, horizon)
+    parts.update(_bound_parts(problem, horizon, settings.bound, settings.trees, max_nodes))
+    return SearchSize(None, parts)
 
 
 def search_memory(
