@@ -7,8 +7,7 @@ loading them from the cache (only the chosen planner's kernels are loaded).
 
 For RTBSS, ``--json`` adds ``stats``: ``root_bound`` (max_a U(b, a) at the root),
 ``lower_bound``, ``upper_bounds`` {a: U(b, a)}, ``pruned_actions`` (root actions cut
-without expansion), ``pruned_nodes``, and with ``--bound occupancy`` ``occupancy``
-(``root_dual``, ``layers``, ``evaluations``; fast/search/rtbss.py ``search``).
+without expansion) and ``pruned_nodes`` (fast/search/rtbss.py ``search``).
 
 ``anytime`` (fast/search/anytime.py) stops at ``--gap EPS`` (nats, default 0),
 ``--relative-gap R`` (U - L <= R U), ``--time-limit S`` or ``--max-nodes N`` belief
@@ -33,8 +32,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import fields
+from decimal import ROUND_CEILING, ROUND_FLOOR, Decimal
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -267,7 +268,8 @@ def _write(
     if "gap" in out:
         stopped = f", stopped by {out['stopped']}" if "stopped" in out else ""
         print(
-            f"certified: L = {out['lower']:.10f} <= V* <= U = {out['upper']:.10f}, "
+            f"certified: L = {_rounded(out['lower'], ROUND_FLOOR)} <= V* <= "
+            f"U = {_rounded(out['upper'], ROUND_CEILING)}, "
             f"gap {out['gap']:.3g} nats{stopped}"
         )
     if "stats" in out:
@@ -295,18 +297,23 @@ def _write_files(args: argparse.Namespace, decision: object) -> None:
         )
 
 
+def _rounded(value: float, rounding: str) -> str:
+    """``value`` to 10 decimals, rounded down (L) or up (U), so the printed bracket holds
+    whenever the computed one does (fast/search/certificate.py)."""
+    if not math.isfinite(value):
+        return str(value)
+    return format(Decimal(value).quantize(Decimal("1e-10"), rounding=rounding), "f")
+
+
 def _rtbss_stats(stats: dict) -> dict:
     """RTBSS's root statistics as JSON (cell keys as strings, the order of A(x))."""
-    out = {
+    return {
         "root_bound": stats["root_bound"],
         "lower_bound": stats["lower_bound"],
         "upper_bounds": {str(a): u for a, u in stats["upper_bounds"].items()},
         "pruned_actions": list(stats["pruned_actions"]),
         "pruned_nodes": stats["pruned_nodes"],
     }
-    if "occupancy" in stats:
-        out["occupancy"] = dict(stats["occupancy"])
-    return out
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -48,7 +48,9 @@ decisions, every p(z | b, a) > 0 branch) and a valid upper bound U >= V*_T(b) (t
 bound code of fast/search/bounds.py at the root, default ``whittle-k``:
 U = max_a R(b, a) + gamma sum_z p(z | b, a) U_{T-1}(tau(b, a, z))), so
 V* - V^{pi_I} <= U - V^{pi_I} = ``gap`` (tests/test_index.py::
-test_certificate_brackets_the_exact_optimum).
+test_certificate_brackets_the_exact_optimum).  Both are floats, so the reported
+``value`` = ``lower`` and ``upper`` are V^{pi_I} - e and U + e with e the rounding
+allowance of fast/search/certificate.py (L <= U as printed, degenerate problems included).
 
 Our reading.  The brief's "each reachable cell's Whittle index" is read as the index of
 every cell the agent can sense now, A(x): the movement constraint is what makes the
@@ -93,6 +95,7 @@ from mabsense.fast.search.arms import (
 )
 from mabsense.fast.search.bound_registry import VALID_BOUNDS, valid_bound_code
 from mabsense.fast.search.bounds import node_bounds
+from mabsense.fast.search.certificate import rounding_slack
 from mabsense.fast.search.decision import Decision
 from mabsense.fast.search.search_bounds import SearchBounds, search_bounds
 from mabsense.fast.search.tree import (
@@ -174,6 +177,13 @@ class IndexState(structref.StructRefProxy):
 structref.define_proxy(IndexState, IndexStateType, list(INDEX_FIELDS))
 
 
+@njit(cache=True)
+def _make_state(fields: tuple) -> IndexState:
+    """The IndexState of ``fields`` (INDEX_FIELDS order), built in a cached kernel: no process
+    compiles the proxy's constructor (fast/model/belief.py, start-up)."""
+    return IndexState(*fields)
+
+
 def _arm_capacity(steps: int, stationary: bool) -> int:
     """Nodes of a single-cell tree over ``steps`` steps (a rest child only if not Case 1)."""
     return (1 << steps) - 1 if stationary else (3**steps - 1) // 2
@@ -192,7 +202,7 @@ def new_index_state(model: SearchModel, lookahead: int) -> IndexState:
         stamp=np.zeros((m, horizon), dtype=np.int64),
         counts=np.zeros(1, dtype=np.int64),
     )
-    return IndexState(*(fields[name] for name in INDEX_FIELDS))
+    return _make_state(tuple(fields[name] for name in INDEX_FIELDS))
 
 
 @njit(cache=True)
@@ -427,6 +437,8 @@ def search(
     policy_seconds = time.perf_counter() - start
     computed = int(_indices_computed(ix))  # before a recording rerun reuses the state
     upper, action_bounds = root_upper_bound(problem, belief, horizon, bound, trees)
+    slack = rounding_slack(horizon, upper)  # fast/search/certificate.py
+    value, upper = value - slack, upper + slack
     seconds = time.perf_counter() - start
     graph = None
     if tree:
