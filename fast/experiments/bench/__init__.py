@@ -5,6 +5,6 @@ beliefs they share), ``planners`` (the fast planners), ``certified`` (the anytim
 planner and the index policy), ``cli`` (whole processes: ``--help``, ``plan``, a stored
 ``reproduce``, the first compile), ``loop`` (the closed loop's cost per step), ``exact``
 (the exact reference), ``factored`` (the exact factored mode), ``certify`` (certified
-decisions), ``faults`` (interrupts and refusals) and ``pomdp`` (pomdp-py's planners
-beside ours).
+decisions), ``faults`` (interrupts and refusals), ``pomdp`` (pomdp-py's planners
+beside ours) and ``report`` (``mabsense bench --report FILE``: the performance page).
 """
