@@ -132,3 +132,23 @@ def test_long_horizons_are_refused_before_allocating(
     assert "horizon" in err and "--max-memory" in err
     assert horizon != "20" or "largest: compact arm trees" in err
     assert peak < 50 * 2**20
+
+
+@pytest.mark.parametrize("case", ["1", "2-medium"])
+def test_the_compact_trees_are_sized_by_their_definition(case: str) -> None:
+    """The size check's steps per cell (graph distances from the action sets) give, at
+    every cell of the agent, the nodes arms.py allocates (``arm_tree_nodes`` on the search
+    model's distance table)."""
+    from mabsense.fast.search import arms
+    from mabsense.fast.search.limits import _steps_left
+
+    problem = FactoredProblem.from_monitoring(
+        paper_instance(np.random.default_rng(2), case, width=5, height=4)
+    )
+    horizon = 7
+    dist = problem.search_model(horizon).dist
+    left = _steps_left(problem, horizon)
+    for x in range(problem.cells):
+        steps = left[x][left[x] > 0].astype(int)
+        nodes = sum((2**s - 1) if problem.stationary else (3**s - 1) // 2 for s in steps)
+        assert nodes == arms.arm_tree_nodes(dist[x], horizon, problem.stationary)

@@ -23,6 +23,7 @@ fast/model/information.py, fast/search/*.py):
   or, where ``whittle-k`` comes from the compact trees of fast/search/arms.py
   (``uses_compact_trees``), those: for the worst cell x of the agent, the sum over the
   cells c within T moves of the nodes of a tree of T - max(dist(x, c) - 1, 0) steps
+  (above DISTANCE_CELLS cells every c is taken at distance 1)
   (2^s - 1 in Case 1, (3^s - 1) / 2 otherwise; ``arm_tree_nodes``) at
   8 (4 + 2 |Z|) bytes each, the backward pass's scratch of T steps (2^T (T + 1) x 16
   bytes in Case 1, (3^T - 1) / 2 x 16 otherwise) and the caches, 2^CACHE_BITS x 48;
@@ -149,6 +150,11 @@ def _whittle_tree_parts(problem: FactoredProblem, horizon: int, max_nodes: int |
 
 #: Above this horizon the compact trees' estimate is not formed (far above any machine).
 COMPACT_HORIZON = 60
+#: Up to this many cells the compact trees are sized from every cell's graph distances (M x M
+#: boolean tables, M^2 (D + 2) bytes, T passes: about 0.1 s for a 20 x 20 grid at T = 20);
+#: above it every cell is taken within one move of the agent, an over-estimate (a run it
+#: refuses can still be asked for with --max-memory).
+DISTANCE_CELLS = 512
 
 
 def _compact_tree_bytes(problem: FactoredProblem, horizon: int) -> int:
@@ -160,19 +166,35 @@ def _compact_tree_bytes(problem: FactoredProblem, horizon: int) -> int:
     stationary = bool(problem.stationary)
     steps = np.arange(horizon + 1, dtype=object)
     per_tree = (2**steps - 1) if stationary else (3**steps - 1) // 2
-    adjacency = np.zeros((m, m), dtype=bool)
-    for x in range(m):
-        adjacency[x, list(problem.action_set(x))] = True
-    reach = np.eye(m, dtype=bool)  # within n moves, n = 0..T
-    dist = np.full((m, m), horizon + 1, dtype=np.int64)
-    dist[reach] = 0
-    for n in range(1, horizon + 1):
-        reach = reach | (reach.astype(np.int64) @ adjacency.astype(np.int64) > 0)
-        dist[reach & (dist > horizon)] = n
-    left = np.where(dist <= horizon, horizon - np.maximum(dist - 1, 0), 0)
-    nodes = max(int(per_tree[left[x]].sum()) for x in range(m))
+    if m > DISTANCE_CELLS:
+        nodes = m * int(per_tree[horizon])
+    else:
+        nodes = max(int(per_tree[left].sum()) for left in _steps_left(problem, horizon))
     scratch = (2**horizon * (horizon + 1)) if stationary else (3**horizon - 1) // 2
     return 8 * (4 + 2 * obs) * nodes + 16 * scratch + 48 * 2**ARMS_CACHE_BITS
+
+
+def _steps_left(problem: FactoredProblem, horizon: int) -> np.ndarray:
+    """left[x, c] = T - max(dist(x, c) - 1, 0) for the cells c within T moves of x, else 0:
+    the steps of c's compact tree when the agent is at x (``arm_tree_nodes``)."""
+    m = problem.cells
+    before: list[list[int]] = [[] for _ in range(m)]  # the cells y with c in A(y)
+    for y in range(m):
+        for c in problem.action_set(y):
+            before[c].append(y)
+    width = max(len(ys) for ys in before)
+    table = np.full((m, width), m, dtype=np.int64)  # column m: never reached
+    for c, ys in enumerate(before):
+        table[c, : len(ys)] = ys
+    reach = np.zeros((m, m + 1), dtype=bool)  # reach[x, c]: c within n moves of x, n = 0..T
+    reach[np.arange(m), np.arange(m)] = True
+    left = np.zeros((m, m), dtype=np.int16)
+    left[reach[:, :m]] = horizon
+    for n in range(1, horizon + 1):
+        grown = reach[:, :m] | reach[:, table].any(axis=2)
+        left[grown & ~reach[:, :m]] = horizon - (n - 1)
+        reach[:, :m] = grown
+    return left
 
 
 def _bound_parts(
