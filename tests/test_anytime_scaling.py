@@ -4,9 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from mabsense.fast.experiments.reports import scaling
 from mabsense.fast.experiments.reports.scaling import Cell, ScalingPlan
 from mabsense.fast.search.planners import Decision
+
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
 
 TINY = ScalingPlan(grids=(3,), horizons=(2, 3, 4), beliefs=2, budget=0.5, seed=1)
 

@@ -21,6 +21,9 @@ from mabsense.fast.experiments.runs.decisions import run_tasks
 from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
 from mabsense.fast.experiments.runs.store import ResultStore
 
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
+
 PLAN = Plan.make(case="2", beliefs=3, horizons=(1, 2, 3, 5), seed=7)
 
 

@@ -11,6 +11,9 @@ from mabsense.fast.experiments.runs.decisions import run_task, run_tasks
 from mabsense.fast.experiments.runs.plan import Plan, tasks
 from mabsense.fast.experiments.runs.store import ResultStore
 
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
+
 PLAN = Plan.make(beliefs=3, horizons=(1, 2, 3), pomcp_budgets=(10, 100), seed=7)
 
 

@@ -19,6 +19,9 @@ from mabsense.fast.experiments.runs.plan import Plan, planner_names, tasks
 from mabsense.reference.domains import Monitoring
 from mabsense.reference.paper import CASES, CONFIGS, instance_rng, paper_instance, paper_spec
 
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
+
 #: A small family: a 3 x 2 grid of Case 2 cells, horizons 1-3, exhaustive to T = 2.
 SMALL = """
 name = "small"

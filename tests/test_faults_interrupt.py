@@ -30,6 +30,9 @@ from mabsense.fast.experiments.runs.plan import Plan, describe, tasks
 from mabsense.fast.experiments.runs.runner import Interrupted
 from mabsense.fast.experiments.runs.store import DECISIONS, ResultStore
 
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
+
 GRID = Path(__file__).parent / "problems" / "grid6x6_case1.json"
 #: Seconds within which an interrupted run must have exited (a deadlock never does).
 STOP_BOUND = 20.0

@@ -17,6 +17,9 @@ from mabsense.fast.simulate.summary import (
     verdict,
 )
 
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize(
     ("df", "quantile"),  # two-sided 95% Student t quantiles, from printed tables

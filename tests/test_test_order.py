@@ -20,6 +20,9 @@ from pathlib import Path
 
 import pytest
 
+#: Minutes rather than seconds: outside the quick suite (pytest -m "not slow"); CI runs it.
+pytestmark = pytest.mark.slow
+
 TESTS = Path(__file__).resolve().parent
 #: The test that leaked, and the interrupt test that found the leak.
 LEAKER = "test_simulate_cli.py::test_ctrl_c_keeps_the_stored_episodes"
