@@ -150,6 +150,14 @@ def _header(
         f"configuration, horizons {meta.get('horizons', '?')}. "
         "Regenerate with `mabsense report`.",
         "",
+        "Which figures are certified: the agreement percentages and the bound-violation counts "
+        "below are float64 verdicts of the records (tolerance 1e-9); every decision at "
+        "T <= 4 and a sample of those at larger T is certified by interval arithmetic and the "
+        "exact reference in [the certified verdicts](certified.md) (`mabsense certify "
+        "--results`), which lists any decision whose float verdict the certificate changes. "
+        "The occupancy LP table is certified as it stands; node counts and times are "
+        "measurements.",
+        "",
     ]
     if stored is not None:
         done, total = stored
