@@ -716,7 +716,7 @@ def exact_command_values(spec: Monitoring, horizon: int) -> dict[str, InfoNumber
     try:
         import scipy.optimize  # noqa: F401
     except ImportError:
-        raise UsageError("--occupancy needs scipy (pip install -e '.[test]')") from None
+        raise UsageError("--occupancy needs scipy (a dependency: pip install -e .)") from None
     try:
         found = occupancy_bound(spec, None, horizon)
     except (RuntimeError, ArithmeticError) as error:
