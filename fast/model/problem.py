@@ -125,7 +125,7 @@ def _reach_table(actions: np.ndarray, n_actions: np.ndarray, horizon: int) -> tu
 
 
 def _readonly(a: object, dtype: type) -> np.ndarray:
-    out = np.array(a, dtype=dtype)
+    out: np.ndarray = np.array(a, dtype=dtype)
     out.flags.writeable = False
     return out
 
@@ -213,9 +213,9 @@ class FactoredProblem:
         for x, r in enumerate(rows):
             actions[x, : len(r)] = r
         return cls(
-            prior=[float(p) for p in spec.prior],
-            sensed=[[float(c) for c in spec.sensed[i]] for i in range(m)],
-            rest=[[float(c) for c in spec.rest_chain(i)] for i in range(m)],
+            prior=np.array([float(p) for p in spec.prior]),
+            sensed=np.array([[float(c) for c in spec.sensed[i]] for i in range(m)]),
+            rest=np.array([[float(c) for c in spec.rest_chain(i)] for i in range(m)]),
             q_minus=float(spec.q_minus),
             q_plus=float(spec.q_plus),
             gamma=float(spec.gamma),
@@ -253,9 +253,9 @@ class FactoredProblem:
             row = [momdp.states.index(a) for a in momdp.actions[momdp.states[x]]]
             actions[x, : len(row)] = row
         return cls(
-            prior=[float(p) for p in prior],
-            sensed=[[float(c) for c in chain] for chain in sensed],
-            rest=[[float(c) for c in chain] for chain in rest],
+            prior=np.array([float(p) for p in prior]),
+            sensed=np.array([[float(c) for c in chain] for chain in sensed]),
+            rest=np.array([[float(c) for c in chain] for chain in rest]),
             q_minus=float(q_minus),
             q_plus=float(q_plus),
             gamma=float(momdp.discount),

@@ -92,6 +92,8 @@ class Random:
         tree: bool,
     ) -> Decision:
         """The planner protocol (fast/search/registry.py); ``rng`` is required."""
+        if rng is None:
+            raise ValueError("rng: the random policy needs an np.random.Generator")
         start = time.perf_counter()
         actions = problem.action_set(belief.x)
         action = actions[int(rng.integers(len(actions)))]

@@ -237,7 +237,8 @@ class PlannerEntry:
                 f"planner name: expected lower-case letters, digits and _, got {self.name!r}"
             )
         cls = self.settings
-        if not (isinstance(cls, type) and is_dataclass(cls) and cls.__dataclass_params__.frozen):
+        frozen = getattr(getattr(cls, "__dataclass_params__", None), "frozen", False)
+        if not (isinstance(cls, type) and is_dataclass(cls) and frozen):
             raise RegistryError(f"planner {self.name!r}: settings must be a frozen dataclass")
         if not callable(getattr(cls, "search", None)):
             raise RegistryError(f"planner {self.name!r}: {cls.__name__} has no search method")
@@ -436,6 +437,7 @@ def label_order(label: str) -> tuple:
         return (len(_table()), label)
     choices = {o.field: o.choices for o in entry.options if o.field and o.choices}
     keys: list[object] = []
+    assert is_dataclass(settings)  # from_label builds the entry's settings dataclass
     for f in fields(settings):
         value = getattr(settings, f.name)
         if f.name in choices and value in choices[f.name]:
@@ -452,6 +454,8 @@ def label_order(label: str) -> tuple:
 
 def _generic_label(entry: PlannerEntry, settings: object) -> str:
     parts = [entry.name]
+    if not is_dataclass(settings):
+        raise RegistryError(f"planner {entry.name!r}: settings must be a dataclass")
     for i, f in enumerate(fields(settings)):
         value = getattr(settings, f.name)
         if i == 0:
