@@ -35,7 +35,7 @@ from numba import njit, types
 from numba.core.extending import overload_method
 from numba.experimental import structref
 
-from mabsense.fast.experiments.certified import grid_problem, random_beliefs
+from mabsense.fast.experiments.bench.common import grid_problem, random_beliefs
 from mabsense.fast.model.information import TIE_TOLERANCE
 from mabsense.fast.model.problem import FactoredProblem
 from mabsense.fast.search import arms

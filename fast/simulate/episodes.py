@@ -2,7 +2,7 @@
 
 A *job* is one episode (one problem, one episode seed) run by every planner of a
 comparison, each at its own horizon; it returns one record per planner, and the
-records go to a :class:`~mabsense.fast.experiments.store.ResultStore` as soon as
+records go to a :class:`~mabsense.fast.experiments.runs.store.ResultStore` as soon as
 the job finishes, so an interrupted run resumes where it stopped.
 
 Store keys.  The store's key (config, instance, horizon, planner) fits episodes
@@ -135,7 +135,7 @@ class SpecSource:
 @dataclass(frozen=True)
 class PaperSource:
     """Instance ``instance`` of a configuration of Section VI (reference/paper.py),
-    drawn from ``fast.experiments.plan.instance_rng(seed, config, instance)``."""
+    drawn from ``mabsense.reference.paper.instance_rng(seed, config, instance)``."""
 
     config: str
     seed: int

@@ -4,7 +4,7 @@ Targets: exact V* with the optimal set on a 6x6 instance in at most 2 s at T = 3
 30 s at T = 4.  Instances follow Section VI (6x6 grid, q = 0.05, gamma = 0.95,
 P(Y_i = 1) ~ U[0, 1], Case 1: p01 ~ U[0, 0.2], p11 ~ U[0.8, 1]; Case 2 medium: r = w
 with p01 ~ U[0.2, 0.4], p11 ~ U[0.6, 0.8]), drawn from a seeded generator in the order
-of ``fast.experiments.instances.paper_instance`` and read exactly through each float's
+of ``mabsense.reference.paper.paper_instance`` and read exactly through each float's
 shortest decimal (16-17 significant digits, as the experiments store them).
 
 Rows:
