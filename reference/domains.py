@@ -53,6 +53,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import cached_property
+from typing import cast
 
 import networkx as nx
 
@@ -238,15 +239,15 @@ class Monitoring:
     def _binary_fields(self) -> dict | None:
         """The binary-form fields of a general-form problem whose cells are binary with
         one sensor for every cell, else None (module docstring)."""
-        like = self.likelihood
-        if any(len(p) != 2 for p in self.prior) or len(like[0][0]) != 2:
+        like = self._likelihoods
+        if any(len(p) != 2 for p in self._general_prior) or len(like[0][0]) != 2:
             return None
         if any(k != like[0] for k in like):
             return None
         chain = lambda k: (k[0][1], k[1][1])  # noqa: E731
         unsensed = self.unsensed
         return {
-            "prior": tuple(p[1] for p in self.prior),
+            "prior": tuple(p[1] for p in self._general_prior),
             "sensed": tuple(chain(k) for k in self.sensed),
             "unsensed": unsensed if isinstance(unsensed, str) else tuple(map(chain, unsensed)),
             "q_minus": like[0][0][1],
@@ -342,17 +343,31 @@ class Monitoring:
         """Binary cells with one sensor of eq. (12) for every cell (the binary form)."""
         return self.likelihood is None
 
+    # The fields hold one form or the other; these typed views read a field where its form
+    # is known (a type checker cannot narrow the union from ``is_binary``).
+    @property
+    def _binary_prior(self) -> tuple[Fraction, ...]:
+        return cast("tuple[Fraction, ...]", self.prior)
+
+    @property
+    def _general_prior(self) -> tuple[Distribution, ...]:
+        return cast("tuple[Distribution, ...]", self.prior)
+
+    @property
+    def _likelihoods(self) -> tuple[Matrix, ...]:
+        return cast("tuple[Matrix, ...]", self.likelihood)
+
     @property
     def states(self) -> tuple[int, ...]:
         """n_i, the number of values of Y_i, for every cell."""
         if self.is_binary:
             return (2,) * self.cells
-        return tuple(len(p) for p in self.prior)
+        return tuple(len(p) for p in self._general_prior)
 
     @property
     def observations(self) -> int:
         """|Z|, the number of sensor readings (the same for every cell)."""
-        return 2 if self.is_binary else len(self.likelihood[0][0])
+        return 2 if self.is_binary else len(self._likelihoods[0][0])
 
     @property
     def joint_size(self) -> int:
@@ -381,19 +396,19 @@ class Monitoring:
             like = (self.observation_row(0), self.observation_row(1))
             return tuple(
                 Cell(
-                    prior=(1 - self.prior[i], self.prior[i]),
-                    sensed=chain_kernel(self.sensed[i]),
-                    rest=chain_kernel(self.rest_chain(i)),
+                    prior=(1 - self._binary_prior[i], self._binary_prior[i]),
+                    sensed=chain_kernel(cast(Chain, self.sensed[i])),
+                    rest=chain_kernel(cast(Chain, self.rest_chain(i))),
                     likelihood=like,
                 )
                 for i in range(self.cells)
             )
         return tuple(
             Cell(
-                prior=self.prior[i],
-                sensed=self.sensed[i],
-                rest=self.rest_chain(i),
-                likelihood=self.likelihood[i],
+                prior=self._general_prior[i],
+                sensed=cast(Matrix, self.sensed[i]),
+                rest=cast(Matrix, self.rest_chain(i)),
+                likelihood=self._likelihoods[i],
             )
             for i in range(self.cells)
         )
@@ -405,20 +420,21 @@ class Monitoring:
             return (Fraction(0), Fraction(1)) if self.is_binary else _identity(self.states[i])
         if self.unsensed == "same":
             return self.sensed[i]
-        return self.unsensed[i]
+        return cast("tuple[Chain | Matrix, ...]", self.unsensed)[i]
 
     def observation_row(self, y: int, cell: int | None = None) -> tuple[Fraction, ...]:
         """(p(z' = z | y'_a = y) for z in Z): eq. (12) in the binary form, else row y of
         the sensed cell's likelihood (``cell`` may be omitted when every cell has the
         same sensor)."""
         if self.is_binary:
-            p0 = 1 - self.q_minus if y == 0 else self.q_plus
+            q_minus, q_plus = cast(Fraction, self.q_minus), cast(Fraction, self.q_plus)
+            p0 = 1 - q_minus if y == 0 else q_plus
             return (p0, 1 - p0)
         if cell is None:
-            if any(k != self.likelihood[0] for k in self.likelihood):
+            if any(k != self._likelihoods[0] for k in self._likelihoods):
                 raise ProblemError("likelihood", "the cells have different sensors; name the cell")
             cell = 0
-        return self.likelihood[cell][y]
+        return self._likelihoods[cell][y]
 
     def binary_obstacle(self) -> tuple[str, str] | None:
         """None for a binary problem, else (field, what is not binary) for a message."""
@@ -429,7 +445,8 @@ class Monitoring:
                 return "states", f"n = {n} in cell {i}"
         if self.observations != 2:
             return "sensor.likelihood", f"|Z| = {self.observations}"
-        first = next(i for i, k in enumerate(self.likelihood) if k != self.likelihood[0])
+        like = self._likelihoods
+        first = next(i for i, k in enumerate(like) if k != like[0])
         return "sensor.likelihood", f"cells 0 and {first} have different sensors"
 
     def require_binary(self, user: str, instead: str) -> None:
@@ -568,9 +585,9 @@ def _per_cell(value: object, m: int, depth: int, name: str) -> list:
     """``value`` for every cell: one item of ``depth`` nested sequences, or a list of m."""
     if _depth(value) == depth:
         return [value] * m
-    if _depth(value) != depth + 1 or len(value) != m:
+    if _depth(value) != depth + 1 or len(cast(Sequence, value)) != m:
         raise ProblemError(name, f"expected one entry for every cell or a list of {m}")
-    return list(value)
+    return list(cast(Sequence, value))
 
 
 def _matrices(value: object, m: int, name: str) -> tuple[Matrix, ...]:

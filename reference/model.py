@@ -24,6 +24,7 @@ from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cached_property
+from typing import TypeGuard
 
 from mabsense.reference.exact import ExactValueError, InfoNumber, as_fraction, entropy
 
@@ -60,7 +61,7 @@ def _probability(value: object, field: str) -> Fraction:
     return p
 
 
-def _is_sparse_row(raw: object) -> bool:
+def _is_sparse_row(raw: object) -> TypeGuard[tuple[tuple[object, object], ...]]:
     """A Row: a tuple of (index, probability) pairs, as kept by a Kernel."""
     return (
         isinstance(raw, tuple)
