@@ -18,19 +18,25 @@ from mabsense.testing import profiles
 
 profiles.load()
 
+# A non-interactive shell starts a background job with SIGINT ignored, and Python then
+# keeps it ignored (no KeyboardInterrupt, and every child inherits SIG_IGN). The tests run
+# as from a terminal: with Python's own handler, the state the guard below keeps.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 #: The process-wide state the guard compares before and after every test.
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: Environment variables pytest itself sets per test phase.
 PYTEST_KEYS = ("PYTEST_CURRENT_TEST",)
 
 
-@pytest.fixture(autouse=True)
-def _restores_process_state() -> Iterator[None]:
-    """Fail a test that leaves a signal handler, the environment or the cwd changed."""
-    handlers = {sig: signal.getsignal(sig) for sig in SIGNALS}
-    environ = _environ()
-    cwd = os.getcwd()
-    yield
+def _snapshot() -> tuple[dict, dict[str, str], str]:
+    return {sig: signal.getsignal(sig) for sig in SIGNALS}, _environ(), os.getcwd()
+
+
+def _restore(before: tuple[dict, dict[str, str], str]) -> list[str]:
+    """Put back the state of ``before``; what had changed, for the message."""
+    handlers, environ, cwd = before
     changed = []
     for sig, handler in handlers.items():
         if signal.getsignal(sig) is not handler:
@@ -46,6 +52,27 @@ def _restores_process_state() -> Iterator[None]:
     if os.getcwd() != cwd:
         changed.append(f"the working directory ({os.getcwd()})")
         os.chdir(cwd)
+    return changed
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _module_restores_process_state() -> Iterator[None]:
+    """The same guard around a whole module: a module-scoped fixture that changes the
+    state (set up before, torn down after, the per-test guard's snapshots) is caught
+    when its module ends, and the next module starts from the state this one found."""
+    before = _snapshot()
+    yield
+    changed = _restore(before)
+    if changed:
+        pytest.fail(f"the module left {' and '.join(changed)} changed", pytrace=False)
+
+
+@pytest.fixture(autouse=True)
+def _restores_process_state() -> Iterator[None]:
+    """Fail a test that leaves a signal handler, the environment or the cwd changed."""
+    before = _snapshot()
+    yield
+    changed = _restore(before)
     if changed:
         pytest.fail(f"the test left {' and '.join(changed)} changed", pytrace=False)
 

@@ -53,6 +53,8 @@ __all__ = ["Interrupted", "TaskFailed", "Work", "run"]
 
 #: Seconds a terminated worker gets before it is killed.
 STOP_SECONDS = 2.0
+#: How many times ``stop`` looks for workers still alive after the pool has shut down.
+STOP_SWEEPS = 5
 #: Seconds to wait for a Dask scheduler before the run is refused.
 DASK_CONNECT_SECONDS = 5
 
@@ -296,8 +298,13 @@ class _Local:
         _end(processes)
         pool.shutdown(wait=True)
         # A worker the pool's table no longer listed (it drops a dead worker's entry
-        # while the manager thread tears down) is still our child: end it too.
-        _end([p for p in multiprocessing.active_children() if p not in self.others])
+        # while the manager thread tears down) is still our child: end it too, and look
+        # again until none is left (a bounded number of sweeps, each within STOP_SECONDS).
+        for _ in range(STOP_SWEEPS):
+            left = [p for p in multiprocessing.active_children() if p not in self.others]
+            if not left:
+                break
+            _end(left)
 
 
 def _end(processes: Sequence[multiprocessing.process.BaseProcess]) -> None:
