@@ -120,10 +120,10 @@ def _rerun_cases(store_path: Path, folder: Path, workers: int) -> None:
     try:
         store.claim(DECISIONS, describe(plan))
         run_tasks(store.todo(plan), store, workers=workers, progress=False)
-        records, meta = store.records(plan), store.meta()
+        records, meta, brackets = store.records(plan), store.meta(), store.occupancy(plan)
     finally:
         store.close()
-    write_reports(records, _report_meta(meta), folder, plan=plan)
+    write_reports(records, _report_meta(meta), folder, plan, brackets)
 
 
 def _rerun_family(source: str, tmp: Path, workers: int) -> tuple[str, str]:
